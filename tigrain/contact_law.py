@@ -32,12 +32,17 @@ def normal_force(depth, v_n, k_n, gamma_n):
 def tangential_force(u_t, v_t, f_n, k_t, gamma_t, mu, dt, sliding: ti.template()):
     """Tangential force on Q and the updated spring ``u_t`` (m).
 
-    Returns ``(f_t, u_t_new, slip)`` where ``slip`` is 1 when the contact slides.
+    Returns ``(f_t, u_t_new, slip, w_slip)``: ``slip`` is 1 when the contact slides, and
+    ``w_slip`` the energy the sliding dissipates this step, J: the spring force after the
+    return times the plastic displacement ``u_trial - u_t_new`` (the elastic-plastic
+    reading; the dashpot's ``gamma_t v_t^2 dt`` is separate).
     """
-    u = u_t + v_t * dt
+    u_trial = u_t + v_t * dt
+    u = u_trial
     f_e = -k_t * u
     f_t = f_e - gamma_t * v_t
     slip = 0
+    w_slip = 0.0
     limit = mu * f_n
     if ti.abs(f_t) > limit:
         slip = 1
@@ -49,4 +54,5 @@ def tangential_force(u_t, v_t, f_n, k_t, gamma_t, mu, dt, sliding: ti.template()
             sgn_t = 1.0 if f_t >= 0.0 else -1.0
             f_t = sgn_t * limit
             u = -f_t / k_t
-    return f_t, u, slip
+        w_slip = k_t * (u_trial - u) * u
+    return f_t, u, slip, w_slip

@@ -62,7 +62,11 @@ SAMPLE_CHANNELS = (
     "time", "sleeper_y", "sleeper_v", "sleeper_a", "force", "contacts", "boundary_contacts",
     "permanent", "kinetic", "v_max", "depth_max",
     "work_load", "work_gravity_sleeper", "dissipated_viscous", "dissipated_friction",
+    "potential", "elastic", "sleeper_kinetic",
 )
+#: Channels that only an engine with ``Layout.energy`` fills (zero otherwise).
+ENERGY_CHANNELS = ("work_load", "work_gravity_sleeper", "dissipated_viscous",
+                   "dissipated_friction", "potential", "elastic", "sleeper_kinetic")
 CH = {name: k for k, name in enumerate(SAMPLE_CHANNELS)}
 #: Per-scene accumulators since the last reset (cycle integrals and peaks).
 ACC_CHANNELS = ("int_y", "int_permanent", "int_contacts", "peak_abs_a", "peak_a", "min_a",
@@ -135,6 +139,8 @@ class Engine:
         self.contact_other = ti.field(ti.i32, shape=(S, N, K))  # -1 empty
         self.contact_count = ti.field(ti.i32, shape=(S, N))
         self.contact_ut = ti.field(f, shape=(S, N, K) if L.friction else (1, 1, 1))
+        # work stored in the normal spring since the contact formed, J (energy layout)
+        self.contact_work = ti.field(f, shape=(S, N, K) if L.energy else (1, 1, 1))
         self.contact_age = ti.field(f, shape=(S, N, K))  # s since formed
         self.contact_point = ti.Vector.field(2, f, shape=(S, N, K))  # world, m
         self.contact_fn = ti.field(f, shape=(S, N, K))  # N
@@ -231,6 +237,13 @@ class Engine:
         return vec2(v[0], v[1]) + v[2] * perp(r)
 
     @ti.func
+    def point_velocity_mean(self, s, i, r, dt):
+        """Mean velocity over the step of grain i's point at r: ``v - dt/2 a`` from the
+        velocity the forces see (second order for both schemes)."""
+        v = self.grain_v[s, i] - 0.5 * dt * self.grain_a[s, i]
+        return vec2(v[0], v[1]) + v[2] * perp(r)
+
+    @ti.func
     def rotate(self, s, i):
         """Body-frame vertices of grain i rotated by its angle (relative to its centroid)."""
         th = self.grain_q[s, i][2]
@@ -294,8 +307,8 @@ class Engine:
 
     # -- one contact: geometry -> law -> forces on both bodies -----------------------------
     @ti.func
-    def apply_contact(self, s, i, j, normal, point, depth, seg, age_old, ut_old, mu, m_red,
-                      dt, nk):
+    def apply_contact(self, s, i, j, normal, point, depth, seg, age_old, ut_old, old_energy,
+                      mu, m_red, dt, nk):
         """Force of the contact (i, j) at ``point`` (world) with normal from i to j.
 
         ``j`` is a grain id or ``N + boundary``; ``seg`` is the contact segment's length.
@@ -303,8 +316,10 @@ class Engine:
         assumes, also resists the relative rotation of the two bodies with the moment
         ``gamma_n seg^2 / 12 (w_j - w_i)`` (without it a face resting on a face rocks
         undamped). ``age_old`` is the contact's age before
-        this step (< 0 for a new contact) and ``ut_old`` its tangential spring (m); the
-        contact is stored in slot ``nk`` of grain i. Returns the energy dissipated this
+        this step (< 0 for a new contact), ``ut_old`` its tangential spring (m) and
+        ``old_energy`` (energy layout only) its normal spring's stored work (J), overlap
+        (m) and normal force (N) at the previous step; the contact is stored in slot
+        ``nk`` of grain i. Returns the energy dissipated this
         step (viscous, friction), J.
         """
         N = ti.static(self.layout.n_grains)
@@ -332,11 +347,12 @@ class Engine:
         age = 0.0
         if age_old >= 0.0:
             age = age_old + dt
-        slip = 0
+        w_slip = 0.0
         if ti.static(self.layout.friction):
             if age_old >= 0.0:
                 u_t = ut_old
-            f_t, u_t, slip = tangential_force(u_t, v_t, f_n, kt, gam_t, mu, dt, self.layout.sliding)
+            f_t, u_t, _, w_slip = tangential_force(u_t, v_t, f_n, kt, gam_t, mu, dt,
+                                                   self.layout.sliding)
         force_j = f_n * normal + f_t * tang  # on j; i gets -force_j
         w_rel = -self.grain_v[s, i][2]
         if j < N:
@@ -370,12 +386,34 @@ class Engine:
         d_visc = 0.0
         d_fric = 0.0
         if ti.static(self.layout.energy):
-            if f_n > 0.0:
-                d_visc = gam_n * v_n * v_n * dt + m_rock * w_rel * dt
-            d_visc += gam_t * v_t * v_t * dt
-            if slip == 1:
-                # friction work: Coulomb part of F_t against the tangential sliding velocity
-                d_fric = ti.abs(mu * f_n * v_t) * dt
+            # the normal dashpot takes (spring - applied force) v_n: gamma_n v_n^2 while the
+            # force is positive, the whole spring power k_n u_n v_n while it is clamped at 0
+            # The normal spring's energy is the work its force has done on the approach
+            # (u_n = area / segment is not a potential: 1/2 k_n u_n^2 is exact only for
+            # face-on-face overlaps; a vertex in a face stores k_n u_n^2). Trapezoids of
+            # the spring and of the dashpot force (spring - applied: gamma_n v_n while the
+            # force is positive, the whole spring while it is clamped at 0) over the
+            # step's normal displacement, as the schemes move the bodies.
+            work = 0.0
+            u_old = 0.0
+            f_old = 0.0
+            if age_old >= 0.0:
+                work = old_energy[0]
+                u_old = old_energy[1]
+                f_old = old_energy[2]
+            vj_m = vec2(0.0)
+            if j < N:
+                cj = vec2(self.grain_q[s, j][0], self.grain_q[s, j][1])
+                vj_m = self.point_velocity_mean(s, j, point - cj, dt)
+            elif j == N + SLEEPER:
+                vj_m = vec2(0.0, self.sleeper_v_y(s) - 0.5 * dt * self.sleeper_a_y(s))
+            dn = (vj_m - self.point_velocity_mean(s, i, ri, dt)).dot(normal) * dt
+            spring = 0.5 * kn * (u_old + depth)
+            self.contact_work[s, i, nk] = work - spring * dn
+            d_visc = (spring - 0.5 * (f_old + f_n)) * dn + m_rock * w_rel * dt
+            if ti.static(self.layout.friction):
+                d_visc += gam_t * v_t * v_t * dt
+                d_fric = w_slip
         return d_visc, d_fric
 
     @ti.func
@@ -396,11 +434,16 @@ class Engine:
         # old history values, copied too (they are overwritten slot by slot)
         old_age = ti.Vector.zero(float, K)
         old_ut = ti.Vector.zero(float, K)
+        old_work = ti.Matrix.zero(float, K, 3)  # stored work, overlap, normal force
         old_pt = ti.Matrix.zero(float, K, 2)
         for k in range(n_old):
             old_age[k] = self.contact_age[s, i, k]
             if ti.static(self.layout.friction):
                 old_ut[k] = self.contact_ut[s, i, k]
+            if ti.static(self.layout.energy):
+                old_work[k, 0] = self.contact_work[s, i, k]
+                old_work[k, 1] = self.contact_depth[s, i, k]
+                old_work[k, 2] = self.contact_fn[s, i, k]
             p = self.contact_point[s, i, k]
             old_pt[k, 0] = p[0]
             old_pt[k, 1] = p[1]
@@ -482,13 +525,18 @@ class Engine:
                 else:
                     age_old = -1.0
                     ut_old = 0.0
+                    old_energy = vec3(0.0)
                     for k in range(n_old):
                         if old_j[k] == j:
                             old_used[k] = 1
                             age_old = old_age[k]
                             ut_old = old_ut[k]
+                            if ti.static(self.layout.energy):
+                                old_energy = vec3(old_work[k, 0], old_work[k, 1],
+                                                  old_work[k, 2])
                     dv, df = self.apply_contact(s, i, j, normal, point + ci, depth, seg,
-                                                age_old, ut_old, mu_c, m_red, dt, nk)
+                                                age_old, ut_old, old_energy, mu_c, m_red,
+                                                dt, nk)
                     e_visc += dv
                     e_fric += df
                     age = self.contact_age[s, i, nk]
@@ -503,6 +551,14 @@ class Engine:
         self.contact_count[s, i] = nk
         for k in range(nk, n_old):
             self.contact_other[s, i, k] = -1
+        if ti.static(self.layout.energy and self.layout.friction):
+            # an opened contact takes its tangential spring energy with it (what is left
+            # of its normal spring's work is the geometric error of the law: it stays in
+            # the balance error)
+            kt = self.param[s, Engine.P_KT]
+            for k in range(n_old):
+                if old_used[k] == 0:
+                    e_fric += 0.5 * kt * old_ut[k] * old_ut[k]
         # ---- openings: old contacts not found again ---------------------------------------
         if ti.static(self.layout.openings):
             for k in range(n_old if self.param[s, Engine.P_EVENTS_ON] > 0.0 else 0):
@@ -693,6 +749,36 @@ class Engine:
         return z, zb, zp, depth_max
 
     @ti.func
+    def potential(self, s):
+        """Gravitational energy of the grains, -sum m g.x (J; zero at the origin)."""
+        g = vec2(self.param[s, Engine.P_GX], self.param[s, Engine.P_GY])
+        e = 0.0
+        for i in range(self.layout.n_grains):
+            q = self.grain_q[s, i]
+            e -= self.grain_mass[s, i] * (g[0] * q[0] + g[1] * q[1])
+        return e
+
+    @ti.func
+    def elastic(self, s):
+        """Elastic energy of the contacts, J: the work stored in each normal spring
+        (:meth:`apply_contact`; energy layout) or ``1/2 k_n u_n^2`` without it, plus
+        ``1/2 k_t u_t^2``."""
+        kn = self.param[s, Engine.P_KN]
+        kt = self.param[s, Engine.P_KT]
+        e = 0.0
+        for i in range(self.layout.n_grains):
+            for k in range(self.contact_count[s, i]):
+                if ti.static(self.layout.energy):
+                    e += self.contact_work[s, i, k]
+                else:
+                    d = self.contact_depth[s, i, k]
+                    e += 0.5 * kn * d * d
+                if ti.static(self.layout.friction):
+                    u = self.contact_ut[s, i, k]
+                    e += 0.5 * kt * u * u
+        return e
+
+    @ti.func
     def kinetic(self, s):
         e = 0.0
         vmax2 = 0.0
@@ -749,8 +835,14 @@ class Engine:
                 self.sample_buf[s, k, CH["kinetic"]] = ke
                 self.sample_buf[s, k, CH["v_max"]] = vmax
                 self.sample_buf[s, k, CH["depth_max"]] = depth
-                for e in ti.static(range(4)):
-                    self.sample_buf[s, k, CH["work_load"] + e] = self.energy_acc[s, e]
+                if ti.static(self.layout.energy):
+                    for e in ti.static(range(4)):
+                        self.sample_buf[s, k, CH["work_load"] + e] = self.energy_acc[s, e]
+                    self.sample_buf[s, k, CH["potential"]] = self.potential(s)
+                    self.sample_buf[s, k, CH["elastic"]] = self.elastic(s)
+                    v_s = self.sleeper_v_y(s)
+                    self.sample_buf[s, k, CH["sleeper_kinetic"]] = (
+                        0.5 * self.param[s, Engine.P_SLEEPER_MASS] * v_s * v_s)
 
     @ti.kernel
     def prepare(self):
@@ -762,19 +854,9 @@ class Engine:
 
     @ti.kernel
     def elastic_energy(self, out: ti.types.ndarray(dtype=ti.f64, ndim=1)):
-        """Sum over contacts of 1/2 k_n u_n^2 + 1/2 k_t u_t^2, J (linear-spring reading)."""
+        """Each scene's contact elastic energy (see :meth:`elastic`), J."""
         for s in range(self.layout.n_scenes):
-            kn = self.param[s, Engine.P_KN]
-            kt = self.param[s, Engine.P_KT]
-            e = 0.0
-            for i in range(self.layout.n_grains):
-                for k in range(self.contact_count[s, i]):
-                    d = self.contact_depth[s, i, k]
-                    e += 0.5 * kn * d * d
-                    if ti.static(self.layout.friction):
-                        u = self.contact_ut[s, i, k]
-                        e += 0.5 * kt * u * u
-            out[s] = e
+            out[s] = self.elastic(s)
 
     # ==================================================================================
     # host side
@@ -784,7 +866,7 @@ class Engine:
                     "grain_radius", "grain_q", "grain_v", "grain_a", "grain_d3", "grain_d4",
                     "grain_d5", "grain_ref", "sleeper_q", "sleeper_v", "sleeper_a",
                     "sleeper_d3", "sleeper_d4", "sleeper_d5", "contact_other",
-                    "contact_count", "contact_ut", "contact_age", "contact_point",
+                    "contact_count", "contact_ut", "contact_work", "contact_age", "contact_point",
                     "contact_fn", "contact_ft", "contact_depth", "nbr", "nbr_count",
                     "rebuild", "rebuilds", "time", "steps", "acc", "energy_acc")
 
