@@ -4,7 +4,12 @@ Cases (``--case``, default all):
 
 * ``settled-175``: the deposited 175-grain bed of ``assets/scenes/partial.toml`` under the
   sleeper at the static load F0 (full contact law, friction with history);
-* ``loaded-175``: the same bed under ``F0 + dF sin(2 pi f t)`` with f = 30 Hz, dF = 1 kN.
+* ``loaded-175``: the same bed under ``F0 + dF sin(2 pi f t)`` with f = 30 Hz, dF = 1 kN;
+* ``scale`` (records ``scale-N``): cost per step and memory against the grain count. The
+  175-grain bed deposited under gravity (no sleeper) is tiled side by side ``N / 175``
+  times (every other copy mirrored, so copies meet wall side to wall side and symmetry
+  side to symmetry side) in a container as many times wider, and timed after a short
+  warm-up; one scene on one core, ``--grains`` sets the counts.
 
 Each case runs for one scene on one core and for two workers on two cores, both as two
 worker processes (one thread each) and as two batched scenes in one engine (two threads).
@@ -30,7 +35,8 @@ from tigrain.errors import TigrainError
 
 HELP = "measure engine speed (grain-steps per second)"
 ROOT = Path(__file__).resolve().parents[1]
-CASES = ("settled-175", "loaded-175")
+CASES = ("settled-175", "loaded-175", "scale")
+SCALE_GRAINS = (175, 700, 2800, 11200, 22400)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -44,6 +50,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    metavar="KEY=VALUE", help="scene override (repeatable)")
     p.add_argument("--workers", type=int, action="append",
                    help="worker counts to measure (default 1 and 2)")
+    p.add_argument("--grains", type=int, nargs="+", default=list(SCALE_GRAINS),
+                   help="grain counts of the scale case (multiples of the bed's count)")
 
 
 def cache_dir() -> Path:
@@ -53,25 +61,46 @@ def cache_dir() -> Path:
 def settled_simulation(scene_path: str, overrides: list[str], n_scenes: int):
     """A Simulation of n_scenes copies of the bed after deposition and static load."""
     from tigrain.scene import load_scene, scene_to_toml
-    from tigrain.simulation import Simulation
 
     scene = load_scene(scene_path, overrides)
-    sims = Simulation([scene] * n_scenes)
-    digest = hashlib.sha1(scene_to_toml(scene).encode()).hexdigest()[:12]
-    path = cache_dir() / f"settled-{scene.name}-{digest}-x{n_scenes}.npz"
-    if path.exists():
+    sims, _ = settled_batch([scene] * n_scenes)
+    return scene, sims
+
+
+def settled_batch(scenes):
+    """A Simulation of ``scenes`` (one compiled layout; they may differ in run-time keys
+    that the deposition and the static load do not use: the load's amplitude and
+    frequency) each holding the first scene's bed after deposition and static load. The
+    bed is deposited once and cached; returns (simulation, cache path)."""
+    from tigrain.simulation import Simulation
+
+    scene = scenes[0]
+    n_scenes = len(scenes)
+    sims = Simulation(list(scenes))
+    path = settled_cache_path(scene)
+    if not path.exists():
+        print(f"bench: depositing the bed once (cached in {path.parent})",
+              file=sys.stderr, flush=True)
+        single = sims if n_scenes == 1 else Simulation([scene])
+        single.setup()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        single.save_checkpoint(path)
+    if n_scenes == 1:
         sims.load_checkpoint(path)
     else:
-        single = cache_dir() / f"settled-{scene.name}-{digest}-x1.npz"
-        if n_scenes > 1 and single.exists():
-            _replicate(sims, single)
-        else:
-            print(f"bench: depositing the bed once (cached in {path.parent})",
-                  file=sys.stderr, flush=True)
-            sims.setup()
-        path.parent.mkdir(parents=True, exist_ok=True)
-        sims.save_checkpoint(path)
-    return scene, sims
+        _replicate(sims, path)
+    return sims, path
+
+
+def settled_cache_path(scene) -> Path:
+    """Where the settled bed of ``scene`` is cached. The engine's state fields are part of
+    the key: a cache written by another version is never restored."""
+    from tigrain.engine import Engine
+    from tigrain.scene import scene_to_toml
+
+    key = scene_to_toml(scene) + repr(Engine.STATE_FIELDS)
+    digest = hashlib.sha1(key.encode()).hexdigest()[:12]
+    return cache_dir() / f"settled-{scene.name}-{digest}.npz"
 
 
 def _replicate(sim, single_path: Path) -> None:
@@ -126,20 +155,97 @@ def measure(case: str, scene_path: str, overrides: list[str], n_scenes: int, ste
     }
 
 
+def tiled_bed(path: Path, copies: int):
+    """Body-frame vertices (N, V, 2), positions (N, 2) and angles (N,) of ``copies``
+    side-by-side copies of the one-scene bed cached at ``path``; odd copies mirrored."""
+    import numpy as np
+
+    with np.load(path) as data:
+        q = data["field_grain_q"][0]
+        body = data["field_grain_body"][0]
+        width = float(data["params"][0, _param_index("P_WIDTH")])
+    mirrored = body[:, ::-1].copy()
+    mirrored[..., 0] *= -1.0  # reflected in x, order reversed: still counter-clockwise
+    shapes, pos, ang = [], [], []
+    for c in range(copies):
+        if c % 2 == 0:
+            shapes.append(body)
+            pos.append(np.stack([c * width + q[:, 0], q[:, 1]], axis=1))
+            ang.append(q[:, 2])
+        else:
+            shapes.append(mirrored)
+            pos.append(np.stack([(c + 1) * width - q[:, 0], q[:, 1]], axis=1))
+            ang.append(-q[:, 2])
+    return np.concatenate(shapes), np.concatenate(pos), np.concatenate(ang), width
+
+
+def _param_index(name: str) -> int:
+    from tigrain.engine import Engine
+
+    return getattr(Engine, name)
+
+
+def measure_scale(scene_path: str, overrides: list[str], n_grains: int, steps: int,
+                  repeats: int, dt: float) -> dict:
+    """Time one scene of ``n_grains`` grains tiled from the settled bed (the scale case)."""
+    from tigrain.scene import load_scene
+    from tigrain.simulation import Simulation
+
+    # the bed deposited under gravity alone: removing a sleeper's load would release its
+    # elastic energy and loosen the copies
+    plain = [*overrides, "sleeper.enabled=false", "record.openings=false"]
+    base = load_scene(scene_path, plain)
+    copies, rest = divmod(n_grains, base.grains.count)
+    if rest or copies < 1:
+        raise TigrainError(f"--grains {n_grains}: must be a multiple of the bed's "
+                           f"{base.grains.count} grains")
+    path = settled_cache_path(base)
+    if not path.exists():
+        settled_batch([base])
+    shapes, pos, ang, width = tiled_bed(path, copies)
+    scene = load_scene(scene_path, [*plain, f"grains.count={n_grains}",
+                                    f"container.width={width * copies!r}"])
+    sim = Simulation(scene, shapes=[shapes])
+    sim.set_state(0, pos=pos, angle=ang)
+    n = max(50, steps * base.grains.count // n_grains)
+    t0 = time.perf_counter()
+    sim.step(n, dt=dt)  # compile and let the seams settle
+    warm = time.perf_counter() - t0
+    rates = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        sim.step(n, dt=dt)
+        rates.append(n / (time.perf_counter() - t0))
+    snap = sim.snapshot(0)
+    return {
+        "case": f"scale-{n_grains}", "n_grains": n_grains, "n_scenes": 1, "dt": dt,
+        "integrator": scene.solver.integrator, "friction": scene.friction_on,
+        "force_point": scene.contact.force_point, "precision": scene.solver.precision,
+        "container_width": width * copies, "contacts": int(len(snap.contact_pairs)),
+        "warm_up_s": warm,
+        "steps_per_s": statistics.median(rates), "steps_per_s_min": min(rates),
+        "steps_per_s_max": max(rates),
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+    }
+
+
 def _worker(args, threads, queue):
     os.dup2(2, 1)  # Taichi's banner goes to stdout: keep the parent's --json output clean
     os.environ["TIGRAIN_THREADS"] = str(threads)
     try:
-        queue.put(measure(*args))
+        queue.put(measure_scale(*args[1:]) if args[0] == "scale" else measure(*args))
     except Exception as exc:  # reported by the parent
         queue.put({"error": f"{type(exc).__name__}: {exc}"})
 
 
-def run_case(case: str, workers: int, mode: str, a) -> dict:
-    """Each figure comes from fresh processes: one Taichi runtime (threads) a process."""
+def run_case(case: str, workers: int, mode: str, a, n_grains: int | None = None) -> dict:
+    """Each figure comes from fresh processes: one Taichi runtime (threads) a process.
+    ``n_grains`` is the grain count of the scale case."""
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
-    if mode == "processes":
+    if case == "scale":
+        jobs = [(("scale", a.scene, a.overrides, n_grains, a.steps, a.repeats, a.dt), 1)]
+    elif mode == "processes":
         jobs = [((case, a.scene, a.overrides, 1, a.steps, a.repeats, a.dt), 1)] * workers
     else:
         jobs = [((case, a.scene, a.overrides, workers, a.steps, a.repeats, a.dt), workers)]
@@ -177,6 +283,17 @@ def main(args: argparse.Namespace) -> int:
     # make sure the settled bed exists before workers race to create it
     records = []
     for case in cases:
+        if case == "scale":
+            for n in args.grains:
+                rec = run_case(case, 1, "single", args, n_grains=n)
+                records.append(rec)
+                if not args.json:
+                    print(f"{rec['case']:12s} {rec['grain_steps_per_s'] / 1e6:6.2f} M "
+                          f"grain-steps/s (min {rec['grain_steps_per_s_min'] / 1e6:.2f}, max "
+                          f"{rec['grain_steps_per_s_max'] / 1e6:.2f}); "
+                          f"{1e3 / rec['steps_per_s']:.3f} ms a step, {rec['contacts']} "
+                          f"contacts, rss {rec['peak_rss_mb']:.0f} MB", flush=True)
+            continue
         for w in workers:
             modes = ["single"] if w == 1 else ["processes", "batched"]
             for mode in modes:
@@ -197,11 +314,9 @@ def main(args: argparse.Namespace) -> int:
 
 def settled_simulation_cache_only(args) -> None:
     """Create the one-scene checkpoint in a child process (so workers only read it)."""
-    from tigrain.scene import load_scene, scene_to_toml
+    from tigrain.scene import load_scene
 
-    scene = load_scene(args.scene, args.overrides)
-    digest = hashlib.sha1(scene_to_toml(scene).encode()).hexdigest()[:12]
-    if (cache_dir() / f"settled-{scene.name}-{digest}-x1.npz").exists():
+    if settled_cache_path(load_scene(args.scene, args.overrides)).exists():
         return
     ctx = mp.get_context("spawn")
     p = ctx.Process(target=_deposit, args=(args.scene, args.overrides))
