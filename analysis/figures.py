@@ -32,9 +32,9 @@ import numpy as np
 from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
-from matplotlib.path import Path as MplPath
 
 from .causality import GrangerResult, design_matrices
+from .fields import MapGrid, default_cell
 from .io import Field
 from .settlement import LawFit, TransitionFit, fit_log_law, fit_transition
 
@@ -544,14 +544,10 @@ def grain_maps(run, cell: float | None = None, max_frames: int | None = None,
     idx = _loading_frames(np.asarray(t), max_frames)
     areas = np.array([_polygon_area(verts[i, : nverts[i]]) for i in range(len(nverts))])
     if cell is None:
-        cell = 1.5 * 2.0 * math.sqrt(float(np.mean(areas)) / math.pi)
-    nx = max(1, int(round(width / cell)))
-    cell = width / nx
+        cell = default_cell(areas)
     outlines_by_frame = [_outlines(verts, nverts, pos[k], ang[k]) for k in idx]
     top = max(float(o[:, 1].max()) for frame in outlines_by_frame for o in frame)
-    # A top row that the bed reaches by less than a quarter of a cell is left out.
-    ny = max(1, int(math.ceil(top / cell - 0.25)))
-    extent = np.array([0.0, nx * cell, 0.0, ny * cell])
+    grid = MapGrid(width, top, cell, samples_per_cell)
 
     counts = None
     try:
@@ -569,13 +565,6 @@ def grain_maps(run, cell: float | None = None, max_frames: int | None = None,
         except KeyError:
             segments = None
 
-    s = int(samples_per_cell)
-    step = cell / s
-    gx = (np.arange(nx * s) + 0.5) * step
-    gy = (np.arange(ny * s) + 0.5) * step
-    coord_sum = np.zeros((ny, nx))
-    coord_n = np.zeros((ny, nx))
-    solid = np.zeros((ny, nx))
     for k, frame in zip(idx, outlines_by_frame):
         p = pos[k]
         if counts is not None:
@@ -584,31 +573,12 @@ def grain_maps(run, cell: float | None = None, max_frames: int | None = None,
             ck = _counts_from_segments(np.asarray(segments[k]), p)
         else:
             ck = None
-        if ck is not None:
-            ix = np.clip((p[:, 0] / cell).astype(int), 0, nx - 1)
-            iy = np.clip((p[:, 1] / cell).astype(int), 0, ny - 1)
-            np.add.at(coord_sum, (iy, ix), ck)
-            np.add.at(coord_n, (iy, ix), 1)
-        inside = np.zeros((ny * s, nx * s), dtype=bool)
-        for poly in frame:
-            (x0, y0), (x1, y1) = poly.min(axis=0), poly.max(axis=0)
-            i0, i1 = np.searchsorted(gx, [x0, x1])
-            j0, j1 = np.searchsorted(gy, [y0, y1])
-            if i1 <= i0 or j1 <= j0:
-                continue
-            XX, YY = np.meshgrid(gx[i0:i1], gy[j0:j1])
-            pts = np.column_stack([XX.ravel(), YY.ravel()])
-            hit = MplPath(poly).contains_points(pts).reshape(j1 - j0, i1 - i0)
-            inside[j0:j1, i0:i1] |= hit
-        solid += inside.reshape(ny, s, nx, s).mean(axis=(1, 3))
-    nf = len(idx)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        coord = np.where(coord_n > 0, coord_sum / np.maximum(coord_n, 1), np.nan)
-    if counts is None and segments is None:
-        coord[:] = np.nan
+        grid.add(frame, p, ck)
+    coord, extent = grid.coordination(), grid.extent
+    solid = grid.solid_fraction()
     return {
         "coordination": Field("coordination", coord, extent, None, "contacts per grain"),
-        "solid_fraction": Field("solid_fraction", solid / nf, extent, None, "1"),
+        "solid_fraction": Field("solid_fraction", solid, extent, None, "1"),
     }
 
 

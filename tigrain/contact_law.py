@@ -11,6 +11,10 @@ opposite):
 * sticking: ``F_t = F_t^e - gamma_t v_t`` while ``|F_t| <= mu F_n``;
 * sliding, ``sliding='paper'``: ``F_t = sign(F_t^e) mu F_n - gamma_t v_t`` (eqa4 as
   printed; the dashpot adds to the Coulomb force), the spring reset to ``|k_t u_t| = mu F_n``;
+  the contact slides when the trial force ``|F_t^e - gamma_t v_t|`` exceeds ``mu F_n``.
+  Under the sleeper a bed at mu = 2 keeps creeping with this law (and with the slip
+  decided on ``|F_t^e|`` alone), where the capped law lets it come to rest
+  (``tests/test_hard_cases.py``);
   ``sliding='capped'``: ``F_t = sign(F_t) mu F_n`` (the total force never exceeds the cone),
   the spring reset to carry it.
 

@@ -348,11 +348,12 @@ class Engine:
         if age_old >= 0.0:
             age = age_old + dt
         w_slip = 0.0
+        slip = 0
         if ti.static(self.layout.friction):
             if age_old >= 0.0:
                 u_t = ut_old
-            f_t, u_t, _, w_slip = tangential_force(u_t, v_t, f_n, kt, gam_t, mu, dt,
-                                                   self.layout.sliding)
+            f_t, u_t, slip, w_slip = tangential_force(u_t, v_t, f_n, kt, gam_t, mu, dt,
+                                                      self.layout.sliding)
         force_j = f_n * normal + f_t * tang  # on j; i gets -force_j
         w_rel = -self.grain_v[s, i][2]
         if j < N:
@@ -412,7 +413,9 @@ class Engine:
             self.contact_work[s, i, nk] = work - spring * dn
             d_visc = (spring - 0.5 * (f_old + f_n)) * dn + m_rock * w_rel * dt
             if ti.static(self.layout.friction):
-                d_visc += gam_t * v_t * v_t * dt
+                # a capped sliding contact carries mu F_n alone: no dashpot force then
+                if ti.static(self.layout.sliding != "capped") or slip == 0:
+                    d_visc += gam_t * v_t * v_t * dt
                 d_fric = w_slip
         return d_visc, d_fric
 

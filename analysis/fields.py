@@ -1,0 +1,95 @@
+"""Coordination-number and solid-fraction maps of a bed, averaged over frames.
+
+One logic for both ends: the recorder accumulates the maps while a run goes
+(``/fields/coordination``, ``/fields/solid_fraction``) and :func:`analysis.figures.grain_maps`
+computes them from a recording's frames when the run did not. numpy only.
+
+The container ``[0, width] x [0, height]`` is cut into square cells of side ``cell``, whole
+cells across the width. Per frame and cell:
+
+* coordination: mean contacts per grain over the grains whose centroid lies in the cell
+  (NaN where no grain is);
+* solid fraction: the fraction of ``samples_per_cell^2`` regularly spaced points of the
+  cell that lie inside a grain.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["MapGrid", "default_cell", "points_in_convex"]
+
+
+def default_cell(areas: np.ndarray) -> float:
+    """1.5 equivalent grain diameters (from the mean polygon area), m."""
+    return 1.5 * 2.0 * math.sqrt(float(np.mean(areas)) / math.pi)
+
+
+def points_in_convex(poly: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Which of ``pts`` (P, 2) lie inside the convex CCW polygon ``poly`` (V, 2)."""
+    a = poly
+    b = np.roll(poly, -1, axis=0)
+    e = b - a  # (V, 2)
+    d = pts[:, None, :] - a[None, :, :]  # (P, V, 2)
+    cross = e[None, :, 0] * d[..., 1] - e[None, :, 1] * d[..., 0]
+    return np.all(cross >= 0.0, axis=1)
+
+
+class MapGrid:
+    """Running means of the two maps over the frames added."""
+
+    def __init__(self, width: float, height: float, cell: float, samples_per_cell: int = 8):
+        self.nx = max(1, int(round(width / cell)))
+        self.cell = width / self.nx
+        # a top row that the bed reaches by less than a quarter of a cell is left out
+        self.ny = max(1, int(math.ceil(height / self.cell - 0.25)))
+        self.s = int(samples_per_cell)
+        step = self.cell / self.s
+        self.gx = (np.arange(self.nx * self.s) + 0.5) * step
+        self.gy = (np.arange(self.ny * self.s) + 0.5) * step
+        self.coord_sum = np.zeros((self.ny, self.nx))
+        self.coord_n = np.zeros((self.ny, self.nx))
+        self.solid = np.zeros((self.ny, self.nx))
+        self.frames = 0
+        self.with_counts = False
+
+    @property
+    def extent(self) -> np.ndarray:
+        """(xmin, xmax, ymin, ymax) of the grid, m."""
+        return np.array([0.0, self.nx * self.cell, 0.0, self.ny * self.cell])
+
+    def add(self, outlines, centroids: np.ndarray, counts: np.ndarray | None = None) -> None:
+        """One frame: ``outlines`` (a sequence of (V_i, 2) CCW world polygons, or an array
+        (N, V, 2)), centroids (N, 2), contacts per grain (N,) or None."""
+        if counts is not None:
+            ix = np.clip((centroids[:, 0] / self.cell).astype(int), 0, self.nx - 1)
+            iy = np.clip((centroids[:, 1] / self.cell).astype(int), 0, self.ny - 1)
+            np.add.at(self.coord_sum, (iy, ix), counts)
+            np.add.at(self.coord_n, (iy, ix), 1)
+            self.with_counts = True
+        inside = np.zeros((self.ny * self.s, self.nx * self.s), dtype=bool)
+        for poly in outlines:
+            (x0, y0), (x1, y1) = poly.min(axis=0), poly.max(axis=0)
+            i0, i1 = np.searchsorted(self.gx, [x0, x1])
+            j0, j1 = np.searchsorted(self.gy, [y0, y1])
+            if i1 <= i0 or j1 <= j0:
+                continue
+            XX, YY = np.meshgrid(self.gx[i0:i1], self.gy[j0:j1])
+            pts = np.column_stack([XX.ravel(), YY.ravel()])
+            inside[j0:j1, i0:i1] |= points_in_convex(poly, pts).reshape(j1 - j0, i1 - i0)
+        self.solid += inside.reshape(self.ny, self.s, self.nx, self.s).mean(axis=(1, 3))
+        self.frames += 1
+
+    def coordination(self) -> np.ndarray:
+        """(ny, nx) mean contacts per grain; NaN where no grain was, or without counts."""
+        if not self.with_counts:
+            return np.full((self.ny, self.nx), np.nan)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(self.coord_n > 0, self.coord_sum / np.maximum(self.coord_n, 1),
+                            np.nan)
+
+    def solid_fraction(self) -> np.ndarray:
+        """(ny, nx) mean solid fraction over the frames added."""
+        return self.solid / max(self.frames, 1)
