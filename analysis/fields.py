@@ -41,6 +41,7 @@ class MapGrid:
     """Running means of the two maps over the frames added."""
 
     def __init__(self, width: float, height: float, cell: float, samples_per_cell: int = 8):
+        self.height = height
         self.nx = max(1, int(round(width / cell)))
         self.cell = width / self.nx
         # a top row that the bed reaches by less than a quarter of a cell is left out

@@ -11,10 +11,36 @@ from apps.cli import UserError
 
 HELP = "simulate one scene and write its recording"
 
+EPILOG = """\
+checkpoints and resume:
+  During loading the state is saved beside the recording every record.checkpoint_cycles
+  load cycles (default 10; 0 = never): OUT.rrd -> OUT.ckpt.npz, written atomically, with
+  the recording flushed first. A run stopped after a checkpoint (Ctrl-C, SIGTERM, SIGKILL,
+  a crash, a full disk) continues with
+      tigrain run --resume OUT.rrd
+  which takes the scene and the number of cycles from the checkpoint, cuts the recording
+  back to its length at that checkpoint and appends the rest of the run to it: one
+  recording, same recording id, the same data as an uninterrupted run. A completed run
+  removes its checkpoint; a new run at OUT removes an old one.
+
+stopping:
+  Ctrl-C (SIGINT) and SIGTERM/SIGHUP close the recording with the reason
+  ("interrupted (KeyboardInterrupt)", "terminated by SIGTERM"); exit status 130 and
+  128 + signal. SIGKILL leaves everything up to the last flush (every 1-2 s and at each
+  checkpoint) without a reason. An output path that cannot be written is an error before
+  the simulation starts; a disk that fills up stops the run with an error, the recording
+  cut back to its last complete flush and, when there is room, saying why.
+"""
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scene", help="scene file (TOML); see assets/scenes/")
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
+    p.epilog = EPILOG
+    p.add_argument("scene", nargs="?", help="scene file (TOML); see assets/scenes/")
     p.add_argument("-o", "--out", help="output recording (.rrd); default runs/<name>.rrd")
+    p.add_argument("--resume", metavar="OUT.rrd",
+                   help="continue the stopped run recorded in OUT.rrd from its last checkpoint "
+                        "(OUT.ckpt.npz); takes no scene, -o, --set or --cycles")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scene key, e.g. --set load.dF=1000 (repeatable)")
     p.add_argument("--cycles", type=int, help="number of load cycles (overrides load.cycles)")
@@ -29,9 +55,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from tigrain.errors import TigrainError
-    from tigrain.run import run_scene
+    from tigrain.run import resume_run, run_scene
     from tigrain.scene import load_scene
 
+    if args.resume is not None:
+        given = [name for name, on in (("a scene file", args.scene is not None),
+                                       ("-o/--out", args.out is not None),
+                                       ("--set", bool(args.overrides)),
+                                       ("--cycles", args.cycles is not None),
+                                       ("--no-record", args.no_record)) if on]
+        if given:
+            raise UserError(f"--resume takes the scene, output and cycles from the checkpoint; "
+                            f"drop {', '.join(given)}")
+        try:
+            result = resume_run(args.resume, progress=not args.no_progress, spawn=args.spawn,
+                                connect=args.connect)
+        except TigrainError as exc:
+            raise UserError(str(exc)) from None
+        print_summary(result)
+        return 0
+    if args.scene is None:
+        raise UserError("give a scene file (e.g. assets/scenes/quick.toml), or --resume OUT.rrd")
     overrides = list(args.overrides)
     if args.cycles is not None:
         if args.cycles < 0:
@@ -42,8 +86,12 @@ def main(args: argparse.Namespace) -> int:
     except TigrainError as exc:
         raise UserError(str(exc)) from None
     out = None if args.no_record else Path(args.out or Path("runs") / f"{scene.name}.rrd")
-    if out is not None and args.out is None:
-        out.parent.mkdir(parents=True, exist_ok=True)
+    if out is not None and not out.parent.is_dir():
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"cannot write recording '{out}': cannot create folder "
+                            f"'{out.parent}' ({exc.strerror or exc})") from None
     try:
         result = run_scene(scene, out, progress=not args.no_progress, spawn=args.spawn,
                            connect=args.connect)

@@ -60,3 +60,14 @@ def recording(tmp_path_factory: pytest.TempPathFactory, name: str, args: tuple[s
         note.write_text(wanted)
     _cache[key] = path
     return path
+
+
+def bare_recording(path: Path, application_id: str = "tigrain", recording_id: str = "bare") -> Path:
+    """A Rerun recording with one log line and none of tigrain's properties."""
+    import rerun as rr
+
+    rec = rr.RecordingStream(application_id, recording_id=recording_id)
+    rec.save(str(path))
+    rec.log("/a", rr.TextLog("hi"))
+    rec.disconnect()
+    return path

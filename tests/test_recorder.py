@@ -22,6 +22,7 @@ import pytest
 
 import tigrain
 from analysis.io import RecordingReadError, load_run, load_runs
+from recordings import bare_recording
 from tigrain.errors import RecordingError
 from tigrain.recorder import (
     ENTITY_DOCS,
@@ -440,13 +441,7 @@ def test_not_a_recording_refused(tmp_path):
     with pytest.raises(FileNotFoundError):
         load_run(tmp_path / "absent.rrd")
 
-    import rerun as rr
-
-    other = tmp_path / "other.rrd"
-    rec = rr.RecordingStream("someone_else", recording_id="x")
-    rec.save(str(other))
-    rec.log("/a", rr.TextLog("hi"))
-    rec.disconnect()
+    other = bare_recording(tmp_path / "other.rrd", application_id="someone_else", recording_id="x")
     with pytest.raises(RecordingReadError, match="someone_else"):
         load_run(other)
 

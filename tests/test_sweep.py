@@ -413,3 +413,31 @@ def test_serial_mode_reports_a_failure_without_dask(tmp_path):
     assert "stuck: SimulationError" in proc.stderr
     (row,) = rows_of(out / "sweep.csv")
     assert row["status"] == "failed" and "did not reach equilibrium" in row["error"]
+
+
+def test_a_killed_run_resumes_from_its_checkpoint(tmp_path):
+    """A sweep killed (SIGKILL) after a run's first checkpoint: the rerun continues that
+    run from the checkpoint instead of starting it again, and completes it."""
+    import signal
+    import time
+
+    path = sweep_file(tmp_path, '[[runs]]\nid = "long"\n"load.cycles" = 8\n'
+                                '"record.checkpoint_cycles" = 2\n')
+    out = tmp_path / "out"
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", TIGRAIN_THREADS="1")
+    cmd = [sys.executable, "-m", "apps.cli", "sweep", str(path), "-o", str(out), "--serial"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    ckpt = out / "long.ckpt.npz"
+    deadline = time.monotonic() + 240
+    while not ckpt.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    assert ckpt.exists(), "the run finished or failed before its first checkpoint"
+    done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "resuming from its checkpoint" in (out / "long.log").read_text()
+    (row,) = rows_of(out / "sweep.csv")
+    assert row["status"] == "completed" and row["n_cycles"] == "8"
+    assert not ckpt.exists()

@@ -32,6 +32,8 @@ STORED = ("kinetic", "sleeper_kinetic", "potential", "elastic")
 #: Cumulative exchanges with the outside (+) and losses (-), J.
 EXCHANGED = (("work_load", 1.0), ("work_gravity_sleeper", 1.0),
              ("dissipated_viscous", -1.0), ("dissipated_friction", -1.0))
+#: Every channel the balance reads.
+CHANNELS = STORED + tuple(k for k, _ in EXCHANGED)
 
 
 def mechanical_energy(ch: Mapping[str, np.ndarray]) -> np.ndarray:

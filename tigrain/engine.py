@@ -877,15 +877,27 @@ class Engine:
         """Every field of the run's state as numpy arrays (a checkpoint)."""
         return {name: getattr(self, name).to_numpy() for name in self.STATE_FIELDS}
 
-    def restore_arrays(self, arrays: dict) -> None:
-        """Inverse of :meth:`state_arrays`; shapes must match this Engine's layout."""
+    def restore_arrays(self, arrays: dict, partial: bool = False) -> list[str]:
+        """Inverse of :meth:`state_arrays`; shapes must match this Engine's layout.
+
+        ``partial``: fields missing from ``arrays`` or of another shape (a layout with other
+        compile-time features: another integrator's derivatives, friction or energy
+        history) keep their current values instead of raising; values are cast to this
+        engine's precision. Returns the names of the fields left as they were.
+        """
+        kept = []
         for name in self.STATE_FIELDS:
             fld = getattr(self, name)
-            a = arrays[name]
-            if tuple(a.shape) != tuple(fld.to_numpy().shape):
+            current = fld.to_numpy()
+            a = arrays.get(name) if partial else arrays[name]
+            if a is None or tuple(a.shape) != tuple(current.shape):
+                if partial:
+                    kept.append(name)
+                    continue
                 raise ValueError(f"checkpoint field {name} has shape {a.shape}, "
-                                 f"engine expects {fld.to_numpy().shape}")
-            fld.from_numpy(a)
+                                 f"engine expects {current.shape}")
+            fld.from_numpy(np.asarray(a).astype(current.dtype, copy=False))
+        return kept
 
     def reset_accumulators(self, scenes=None):
         acc = self.acc.to_numpy()

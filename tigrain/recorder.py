@@ -23,6 +23,7 @@ import atexit
 import os
 import signal
 import socket
+import struct
 import sys
 import threading
 import time as _time
@@ -154,6 +155,63 @@ def check_output_path(path: str | os.PathLike[str]) -> Path:
     if not existed:
         p.unlink(missing_ok=True)
     return p
+
+
+#: Length of the header every ``.rrd`` stream starts with: ``RRF2``, SDK version, options.
+RRD_HEADER_BYTES = 12
+
+#: A completed recording up to this size is rewritten once with Rerun's footer (its index).
+FOOTER_MAX_BYTES = 256 * 1024 * 1024
+
+
+def check_append_path(path: str | os.PathLike[str], keep: int) -> Path:
+    """Check that the recording at ``path`` can be continued after its first ``keep`` bytes.
+
+    Raises :class:`tigrain.errors.RecordingError` when the file is missing, not an ``.rrd``,
+    shorter than ``keep`` bytes, or cannot be opened for writing.
+    """
+    p = Path(path)
+    if p.suffix != ".rrd":
+        raise RecordingError(f"recording path '{p}' must end in .rrd (Rerun's file format)")
+    if not p.is_file():
+        raise RecordingError(f"cannot continue recording '{p}': no such file")
+    size = p.stat().st_size
+    if size < max(int(keep), RRD_HEADER_BYTES):
+        raise RecordingError(f"cannot continue recording '{p}': it holds {size} bytes, fewer than the "
+                             f"{keep} written before the checkpoint")
+    try:
+        with open(p, "r+b") as f:
+            head = f.read(RRD_HEADER_BYTES)
+    except OSError as exc:
+        raise RecordingError(f"cannot write recording '{p}': {exc.strerror or exc}") from exc
+    if not head.startswith(b"RRF"):
+        raise RecordingError(f"cannot continue '{p}': it is not a Rerun recording")
+    return p
+
+
+def rrd_messages(blob: bytes, header: bytes | None = None) -> bytes:
+    """The messages of one encoded ``.rrd`` stream: without its header, end-of-stream message and footer.
+
+    Framing (rerun-sdk 0.41): a :data:`RRD_HEADER_BYTES` header, then messages of a 16-byte
+    header (kind u64, payload length u64, little-endian) and the payload; kind 0 ends the
+    stream and carries the footer. Messages of streams with the same header can be appended
+    to an open stream: the result is one stream with more messages. ``header``, when given,
+    must equal the stream's header (same encoding options).
+    """
+    if len(blob) < RRD_HEADER_BYTES or not blob.startswith(b"RRF"):
+        raise RecordingError("Rerun produced an encoded stream without an RRD header")
+    if header is not None and blob[:RRD_HEADER_BYTES] != header:
+        raise RecordingError(f"Rerun encodes with header {blob[:RRD_HEADER_BYTES]!r}, the file has "
+                             f"{header!r}: the recording was written by another encoder version")
+    off = RRD_HEADER_BYTES
+    while off + 16 <= len(blob):
+        kind, length = struct.unpack_from("<QQ", blob, off)
+        if kind == 0:
+            return blob[RRD_HEADER_BYTES:off]
+        off += 16 + length
+    if off != len(blob):
+        raise RecordingError("Rerun produced an encoded stream that ends inside a message")
+    return blob[RRD_HEADER_BYTES:off]
 
 
 def flatten_scene(scene: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -423,9 +481,23 @@ class Recorder:
         Also stream to a running viewer at this URL, e.g. ``"rerun+http://127.0.0.1:9876/proxy"``.
     flush_interval_s:
         The ``log_*`` calls flush the file at least this often (wall clock, seconds).
+    append_after:
+        Continue the recording already at ``path`` instead of starting a new file: keep its
+        first ``append_after`` bytes (the length :meth:`flush` returned at a checkpoint, a
+        message boundary), drop the rest, and append this stream's messages to it. The file
+        stays one Rerun stream; give the ``recording_id`` it was written with.
 
     The file and the viewer get separate Rerun streams with the same ids, so a missing or slow
     viewer can never block or break the file.
+
+    The file is written by this class from Rerun's encoded bytes: one RRD stream, its header
+    and then messages, without Rerun's optional footer (readers decode it message by message,
+    as a file of a killed run). ``close(ok=True)`` then rewrites a file of up to
+    :data:`FOOTER_MAX_BYTES` once with the footer (:meth:`add_footer`: same data, renamed
+    over the original, skipped when there is no room for the copy). When the file cannot be
+    written (a full disk, a file size limit), the flush cuts it back to the last complete
+    flush, appends the reason when there is room, closes the recorder and raises
+    :class:`RecordingError`.
     """
 
     def __init__(
@@ -440,8 +512,9 @@ class Recorder:
         spawn: bool = False,
         connect: str | None = None,
         flush_interval_s: float = 2.0,
+        append_after: int | None = None,
     ):
-        self.path = check_output_path(path)
+        self.path = check_output_path(path) if append_after is None else check_append_path(path, append_after)
         if spawn and connect:
             raise RecordingError("Recorder: give either spawn=True or connect=URL, not both")
         if connect:
@@ -454,6 +527,7 @@ class Recorder:
         self.schema_version = int(schema_version)
         self.version = str(version)
         self.flush_interval_s = float(flush_interval_s)
+        self.start_time_ns = _time.time_ns()  # recording.start_time (kept by a continued run)
 
         self._closed = False
         self._lock = threading.RLock()
@@ -470,7 +544,22 @@ class Recorder:
 
         blueprint = make_blueprint()
         self._file = rr.RecordingStream(APPLICATION_ID, recording_id=self.recording_id)
-        self._file.set_sinks(rr.FileSink(str(self.path)), default_blueprint=blueprint)
+        # The file is written here, from Rerun's encoded bytes, not by Rerun's file sink: so a
+        # write error is an exception here (the sink logs it and later flushes hang), and the
+        # length of the file at each flush is known exactly (checkpoints, resume).
+        self._binary = self._file.binary_stream()
+        self._header: bytes | None = None
+        if append_after is None:
+            self._fd: int | None = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+            self._size = 0  # bytes of the file that end at a complete flush
+            self._file.send_blueprint(blueprint, make_active=False, make_default=True)
+        else:
+            with open(self.path, "rb") as f:
+                self._header = f.read(RRD_HEADER_BYTES)
+            self._fd = os.open(self.path, os.O_WRONLY)
+            os.ftruncate(self._fd, int(append_after))
+            self._size = int(append_after)
+        os.lseek(self._fd, 0, os.SEEK_END)
         self._streams: list[rr.RecordingStream] = [self._file]
         self._viewer: rr.RecordingStream | None = None
         if spawn or connect:
@@ -483,6 +572,8 @@ class Recorder:
         if isinstance(name, str) and name:
             for rec in self._streams:
                 rec.send_recording_name(name)
+        for rec in self._streams:
+            rec.send_recording_start_time_nanos(self.start_time_ns)
         self._send_property(PROPERTY_SCENE, scene_values)
         self._send_property(PROPERTY_VERSION, typed_values({"value": self.version}))
         self._send_property(PROPERTY_SCHEMA, typed_values({"value": self.schema_version}))
@@ -496,7 +587,12 @@ class Recorder:
         # (/contacts/openings gets the same flip with its first row.)
         self._log_static(PATH_WORLD, rr.Transform3D(scale=[1.0, -1.0, 1.0]))
         self._last_flush = _time.monotonic()
-        self.flush()
+        try:
+            self.flush()
+        except RecordingError:
+            if append_after is None:
+                self.path.unlink(missing_ok=True)  # nothing of the run is in it yet
+            raise
         # A program that ends without close() (sys.exit outside the context manager, a
         # forgotten close) still says so in the file. Runs before Rerun's own exit hook.
         atexit.register(self._close_at_exit)
@@ -940,12 +1036,22 @@ class Recorder:
 
     # ---------------------------------------------------------------- lifetime
 
-    def flush(self) -> None:
-        """Write everything logged so far to the file (blocking); start a flush of the viewer stream."""
+    def flush(self) -> int:
+        """Write everything logged so far to the file (blocking); start a flush of the viewer stream.
+
+        Returns the file's length in bytes after the flush: it ends there at a message boundary,
+        so its first that many bytes are a readable recording of everything logged so far.
+        Raises :class:`RecordingError` (after cutting the file back to the previous flush and
+        closing the recorder) when the file cannot be written.
+        """
         with self._lock:
             if self._closed:
-                return
-            self._file.flush()
+                return self._size
+            try:
+                self._append(self._binary.read(flush=True))
+            except (OSError, RuntimeError) as exc:
+                self._write_failed(exc)
+            self._flushed_t = self._latest_t
             if self._viewer is not None:
                 try:
                     self._viewer.flush(timeout_sec=0.0)
@@ -954,14 +1060,174 @@ class Recorder:
                         warnings.warn(f"Recorder: viewer stream failed ({exc}); the file is unaffected", RuntimeWarning, stacklevel=2)
                     self._viewer_failed = True
             self._last_flush = _time.monotonic()
+            return self._size
+
+    @property
+    def size(self) -> int:
+        """Length of the file in bytes at the last complete flush."""
+        return self._size
+
+    def _append(self, blob: bytes | None) -> None:
+        """Append the messages of an encoded stream (from the header on, for a new file)."""
+        if not blob:
+            return
+        if self._header is None:  # a new file: it starts with the stream's header
+            self._header = bytes(blob[:RRD_HEADER_BYTES])
+            data = memoryview(self._header + rrd_messages(blob, self._header))
+        else:
+            data = memoryview(rrd_messages(blob, self._header))
+        while data:
+            n = os.write(self._fd, data)
+            data = data[n:]
+        self._size = os.lseek(self._fd, 0, os.SEEK_CUR)
+
+    def _write_failed(self, exc: BaseException) -> None:
+        """The file cannot be written: keep it readable, say why when possible, close, raise."""
+        cause = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        if not isinstance(exc, OSError):
+            cause = f"Rerun's file writer stopped: {cause}"
+        self._closed = True
+        atexit.unregister(self._close_at_exit)
+        try:
+            self._file.disconnect()
+        except Exception:
+            pass
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+        kept = self._size
+        said = False
+        try:
+            os.truncate(self.path, kept)  # drop a message cut off by the failed write
+            if kept >= RRD_HEADER_BYTES:
+                said = self._append_reason(f"error: RecordingError: cannot write the recording ({cause})")
+        except OSError:
+            pass
+        if self._viewer is not None:
+            try:
+                self._viewer.disconnect()
+            except Exception:
+                pass
+        t = getattr(self, "_flushed_t", None)
+        where = f"up to t = {t:.6g} s" if t is not None else "up to its last flush"
+        raise RecordingError(
+            f"cannot write recording '{self.path}': {cause} (a full disk or a file size limit?); the run "
+            f"stopped; the recording keeps what was written {where}"
+            + (" and says why it stopped" if said else " (no room was left to write why it stopped)")
+        ) from None
+
+    def _append_reason(self, reason: str) -> bool:
+        """Append ``/run/status`` and the stop properties after the last complete flush."""
+        rec = rr.RecordingStream(APPLICATION_ID, recording_id=self.recording_id)
+        stream = rec.binary_stream()
+        rec.send_recording_start_time_nanos(self.start_time_ns)  # not this stream's own
+        for entity, values in self._status_messages(reason, False):
+            if entity is None:
+                rec.send_property(*values)
+            else:
+                rec.log(entity, *values, static=True, strict=True)
+        blob = stream.read(flush=True)
+        rec.disconnect()
+        data = rrd_messages(blob, self._header)
+        try:
+            with open(self.path, "r+b") as f:
+                f.seek(self._size)
+                f.write(data)
+                f.flush()
+        except OSError:
+            os.truncate(self.path, self._size)
+            return False
+        self._size += len(data)
+        return True
+
+    @staticmethod
+    def _status_messages(reason: str, ok: bool) -> list[tuple[str | None, tuple[Any, ...]]]:
+        doc = f"# Run stopped\n\n- reason: {reason}\n- ok: {ok}\n"
+        return [
+            (PATH_STATUS, (rr.TextDocument(doc, media_type=rr.MediaType.MARKDOWN),
+                           typed_values({"reason": reason, "ok": ok}))),
+            (None, (PROPERTY_STOP_REASON, typed_values({"value": reason}))),
+            (None, (PROPERTY_OK, typed_values({"value": ok}))),
+        ]
+
+    def state(self) -> dict[str, Any]:
+        """What a continued recording needs to draw and log as this one would (JSON-able)."""
+        return {"latest_t": self._latest_t, "start_time_ns": self.start_time_ns,
+                "value_range": list(self._value_range) if self._value_range is not None else None}
+
+    def restore_state(self, state: Mapping[str, Any]) -> None:
+        """Take over :meth:`state` of the recorder whose recording this one continues."""
+        with self._lock:
+            self._check_open()
+            self._latest_t = state.get("latest_t")
+            vr = state.get("value_range")
+            self._value_range = (float(vr[0]), float(vr[1])) if vr is not None else None
+            if state.get("start_time_ns") is not None:
+                self.start_time_ns = int(state["start_time_ns"])
+                for rec in self._streams:
+                    rec.send_recording_start_time_nanos(self.start_time_ns)
+
+    def add_footer(self) -> bool:
+        """Rewrite the closed file as one stream ending in Rerun's footer; False if skipped.
+
+        The chunks are read back and encoded again in one go (in memory, so only up to
+        :data:`FOOTER_MAX_BYTES`), written beside the file and renamed over it: the file is
+        whole at every moment. Skipped, keeping the file as it is, when the folder has less
+        free space than twice the file or anything goes wrong.
+        """
+        import resource
+
+        if not self._closed:
+            raise RecordingError("add_footer: close the recording first")
+        size = self._size
+        if size > FOOTER_MAX_BYTES:
+            return False
+        try:
+            st = os.statvfs(self.path.parent)
+            soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
+        except (OSError, ValueError):
+            return False
+        if st.f_bavail * st.f_frsize < 2 * size or (soft != resource.RLIM_INFINITY and soft < 2 * size):
+            return False
+        tmp = self.path.with_name(self.path.name + ".footer")
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # "no footer" (that is the point)
+                reader = rr.chunk.RrdReader(self.path)
+                store = next(s for s in reader.recordings() if s.recording_id == self.recording_id)
+                rec = rr.RecordingStream(APPLICATION_ID, recording_id=self.recording_id)
+                stream = rec.binary_stream()
+                rec.send_blueprint(make_blueprint(), make_active=False, make_default=True)
+                for chunk in reader.stream(store=store):
+                    rec.send_chunks(chunk)
+                rec.send_recording_start_time_nanos(self.start_time_ns)
+                blob = stream.read(flush=True)
+                rec.disconnect()
+            if not blob or b"RRF2FOOT" not in blob[-16:]:
+                return False
+            with open(tmp, "wb") as f:
+                f.write(blob)
+            os.replace(tmp, self.path)
+        except BaseException as exc:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+            if not isinstance(exc, Exception):
+                raise  # an interrupt: the file is as it was
+            return False
+        self._size = len(blob)
+        return True
 
     @property
     def closed(self) -> bool:
         """True once :meth:`close` ran."""
         return self._closed
 
-    def close(self, reason: str = "completed", ok: bool = True) -> None:
+    def close(self, reason: str = "completed", ok: bool = True, footer: bool | None = None) -> None:
         """Write why the run stopped (static ``/run/status`` and properties), flush and close the file.
+
+        ``footer`` (default: ``ok``) then calls :meth:`add_footer`.
 
         Idempotent: only the first call writes a reason.
         """
@@ -970,18 +1236,19 @@ class Recorder:
                 return
             reason = str(reason)
             ok = bool(ok)
-            doc = f"# Run stopped\n\n- reason: {reason}\n- ok: {ok}\n"
-            self._log_static(
-                PATH_STATUS,
-                rr.TextDocument(doc, media_type=rr.MediaType.MARKDOWN),
-                typed_values({"reason": reason, "ok": ok}),
-            )
-            self._send_property(PROPERTY_STOP_REASON, typed_values({"value": reason}))
-            self._send_property(PROPERTY_OK, typed_values({"value": ok}))
-            self.flush()
+            for entity, values in self._status_messages(reason, ok):
+                if entity is None:
+                    self._send_property(*values)
+                else:
+                    self._log_static(entity, *values)
+            self.flush()  # raises RecordingError (closed, file kept readable) when it cannot write
             self._closed = True
             atexit.unregister(self._close_at_exit)
-            self._file.disconnect()  # drops the file sink: writes the footer and closes the file
+            self._file.disconnect()
+            os.close(self._fd)
+            self._fd = None
+            if ok if footer is None else footer:
+                self.add_footer()
             if self._viewer is not None:
                 try:
                     self._viewer.flush(timeout_sec=1.0)
@@ -1025,6 +1292,7 @@ __all__ = [
     "ENTITY_DOCS",
     "Recorder",
     "StopSignal",
+    "check_append_path",
     "check_output_path",
     "colormap_viridis",
     "flatten_scene",
@@ -1032,6 +1300,7 @@ __all__ = [
     "has_display",
     "install_stop_handlers",
     "make_blueprint",
+    "rrd_messages",
     "save_blueprint",
     "typed_values",
 ]

@@ -5,23 +5,37 @@
 frame rate, openings as events. Phases before the load (deposition, static load) are
 written on the ``time`` timeline at negative times (``t - t_load_start``), once their
 length is known; an interrupted set-up still writes what it buffered.
+
+Checkpoints and resume: every ``record.checkpoint_cycles`` load cycles the recording is
+flushed and the state saved beside it (``OUT.rrd`` -> ``OUT.ckpt.npz``, written atomically),
+with the length of the recording at that flush and what the recorder needs to go on.
+:func:`resume_run` cuts the recording back to that length, which drops whatever was written
+after the checkpoint, and appends the rest of the run to it with the same recording id: one
+recording whose data equal those of an uninterrupted run. A completed run removes its
+checkpoint.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 import sys
 import time as wallclock
+import tomllib
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from analysis.fields import MapGrid, default_cell
+
 from . import SCHEMA_VERSION, __version__
-from .engine import SLEEPER
-from .errors import TigrainError
-from .scene import G, Scene, scene_to_flat, scene_to_toml
-from .simulation import Observer, Simulation, Snapshot
+from .energy import CHANNELS as BALANCE_CHANNELS
+from .energy import balance_error
+from .errors import RecordingError, TigrainError
+from .scene import Scene, scene_from_dict, scene_to_flat, scene_to_toml
+from .simulation import Observer, Simulation, Snapshot, read_checkpoint
 
 #: Sample channel -> (entity path, unit) on the ``time`` timeline.
 SERIES = {
@@ -38,6 +52,10 @@ SERIES = {
     "depth_max": ("/contacts/max_overlap", "m"),
 }
 ENERGY_SERIES = {
+    "potential": ("/energy/potential", "J"),
+    "elastic": ("/energy/elastic", "J"),
+    "sleeper_kinetic": ("/energy/sleeper_kinetic", "J"),
+    "balance_error": ("/energy/balance_error", "J"),
     "work_load": ("/energy/work_load", "J"),
     "work_gravity_sleeper": ("/energy/work_gravity_sleeper", "J"),
     "dissipated_viscous": ("/energy/dissipated_viscous", "J"),
@@ -67,11 +85,13 @@ class _Columns:
         for k, v in values.items():
             self.cols.setdefault(k, []).append(np.atleast_1d(np.asarray(v, dtype=np.float64)))
 
-    def take(self):
+    def peek(self):
         if not self.t:
             return None, {}
-        t = np.concatenate(self.t)
-        cols = {k: np.concatenate(v) for k, v in self.cols.items()}
+        return np.concatenate(self.t), {k: np.concatenate(v) for k, v in self.cols.items()}
+
+    def take(self):
+        t, cols = self.peek()
         self.t, self.cols = [], {}
         return t, cols
 
@@ -96,8 +116,12 @@ class RecordingObserver(Observer):
         self.pos_start: np.ndarray | None = None
         self.n = sim.layout.n_grains
         self.energy = sim.layout.energy
+        self.energy_ref: dict | None = None  # the first loading sample: the balance's origin
         st = sim.states[s]
         sc = st.scene
+        self.fields_start = sc.record.fields_start if sc.record.fields else None
+        self.frequency = sc.load.frequency
+        self.grid = None  # MapGrid of the loading frames, made at the start of loading
         body = st.grains["vertices"]
         recorder.log_geometry_static(
             body, np.full(self.n, body.shape[1]), sc.container.width, sc.container.height,
@@ -111,6 +135,9 @@ class RecordingObserver(Observer):
         if phase == "loading":
             self.flush_setup()
             self.pos_start = self.sim.snapshot(s).pos
+        if phase == "loading" and self.fields_start is not None:
+            self.grid = self._map_grid()  # a resumed run restores its own (restore_arrays)
+        # "loading resumed": pos_start comes with the checkpoint (see _run)
         self.rec.log_text(f"{phase}: " + ", ".join(f"{k}={_fmt(v)}" for k, v in info.items()))
 
     def on_samples(self, s, timeline, samples):
@@ -124,6 +151,9 @@ class RecordingObserver(Observer):
             return
         cols = {k: samples[k] for k in SERIES}
         if self.energy:
+            if self.energy_ref is None:
+                self.energy_ref = {k: float(samples[k][0]) for k in BALANCE_CHANNELS}
+            samples = dict(samples, balance_error=balance_error(samples, self.energy_ref))
             cols.update({k: samples[k] for k in ENERGY_SERIES})
         self.samples.add(samples["time"], cols)
         if (len(self.samples) >= self.buffer_samples
@@ -162,6 +192,52 @@ class RecordingObserver(Observer):
         self.rec.log_frame(t, snap.pos, snap.angle, sleeper_y=snap.sleeper_y,
                            grain_value=value, contact_segments=segments,
                            grain_contact_count=count)
+        # frame at t belongs to cycle floor(t f) + 1 (t = 0 opens cycle 1)
+        if self.grid is not None and t >= 0 and int(t * self.frequency) + 1 >= self.fields_start:
+            self.grid.add(self.sim.outlines(self.s, snap), snap.pos, count)
+
+    def _map_grid(self, height: float | None = None):
+        """The maps' grid: the container's width, up to the bed's top at the start of
+        loading plus two grain sizes (the heave beside the sleeper)."""
+        st = self.sim.states[self.s]
+        sc = st.scene
+        if height is None:
+            top = float(self.sim.outlines(self.s)[..., 1].max()) + 4.0 * sc.grains.r_max
+            height = min(top, sc.container.height)
+        return MapGrid(sc.container.width, height, default_cell(st.grains["area"]))
+
+    def write_fields(self) -> None:
+        """The maps averaged so far, as static ``/fields`` entities."""
+        if self.grid is None or self.grid.frames == 0:
+            return
+        extent = tuple(self.grid.extent)
+        self.rec.log_field("coordination", self.grid.coordination(), extent,
+                           unit="contacts per grain")
+        self.rec.log_field("solid_fraction", self.grid.solid_fraction(), extent, unit="1")
+
+    # -- what a checkpoint must carry ---------------------------------------------------
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        out = {"pos_start": self.pos_start}
+        if self.energy_ref is not None:
+            out["energy_ref"] = np.array([self.energy_ref[k] for k in BALANCE_CHANNELS])
+        if self.grid is not None:
+            out.update(fields_coord_sum=self.grid.coord_sum, fields_coord_n=self.grid.coord_n,
+                       fields_solid=self.grid.solid,
+                       fields_frames=np.array([self.grid.frames, self.grid.with_counts]),
+                       fields_height=np.array([self.grid.height]))
+        return out
+
+    def restore_arrays(self, arrays) -> None:
+        self.pos_start = np.asarray(arrays["pos_start"], dtype=np.float64)
+        if "energy_ref" in arrays:
+            self.energy_ref = dict(zip(BALANCE_CHANNELS, map(float, arrays["energy_ref"])))
+        if "fields_solid" in arrays:
+            self.grid = self._map_grid(float(arrays["fields_height"][0]))
+            self.grid.coord_sum = np.array(arrays["fields_coord_sum"], dtype=np.float64)
+            self.grid.coord_n = np.array(arrays["fields_coord_n"], dtype=np.float64)
+            self.grid.solid = np.array(arrays["fields_solid"], dtype=np.float64)
+            self.grid.frames, with_counts = (int(v) for v in arrays["fields_frames"])
+            self.grid.with_counts = bool(with_counts)
 
     def flush_setup(self) -> None:
         """Write the buffered set-up phases at negative times (their end is t = 0)."""
@@ -198,6 +274,7 @@ class RecordingObserver(Observer):
     def close(self) -> None:
         self.flush_setup()
         self.flush_series()
+        self.write_fields()
         self.rec.flush()
 
 
@@ -225,6 +302,7 @@ class ProgressObserver(Observer):
             self._close_bar()
             self.phase = phase
             self.t0 = wallclock.perf_counter()
+            self.last_line = 0.0  # a new phase says so at once
             if self.tty and phase == "loading":
                 from tqdm import tqdm
 
@@ -311,44 +389,201 @@ class _Collector(Observer):
             self.openings += len(t)
 
 
+#: Identifies a checkpoint of :func:`run_scene`, and its layout version.
+CHECKPOINT_KIND = "tigrain run checkpoint"
+CHECKPOINT_FORMAT = 1
+
+#: Bytes hashed at each end of the recording's kept part to tie a checkpoint to its file.
+_FINGERPRINT_BYTES = 1 << 16
+
+
+def checkpoint_path(out: str | Path) -> Path:
+    """Where the checkpoint of the recording ``out`` lives: ``OUT.rrd`` -> ``OUT.ckpt.npz``."""
+    return Path(out).with_suffix(".ckpt.npz")
+
+
+def _fingerprint(path: Path, n_bytes: int) -> dict:
+    """Length and hashes of both ends of the first ``n_bytes`` of ``path``."""
+    with open(path, "rb") as f:
+        head = f.read(min(n_bytes, _FINGERPRINT_BYTES))
+        f.seek(max(0, n_bytes - _FINGERPRINT_BYTES))
+        tail = f.read(n_bytes - max(0, n_bytes - _FINGERPRINT_BYTES))
+    return {"bytes": int(n_bytes), "head_sha256": hashlib.sha256(head).hexdigest(),
+            "tail_sha256": hashlib.sha256(tail).hexdigest()}
+
+
 def run_scene(scene: Scene, out: str | Path | None, *, cycles: int | None = None,
               progress: bool = True, spawn: bool = False, connect: str | None = None,
               ) -> RunResult:
-    """Generate, deposit, load and record one scene. ``out`` None records nothing."""
+    """Generate, deposit, load and record one scene. ``out`` None records nothing.
+
+    With a recording and ``record.checkpoint_cycles`` > 0, the state is saved beside it
+    every that many load cycles (:func:`checkpoint_path`); :func:`resume_run` continues a
+    run stopped after one. A checkpoint left by an earlier run at ``out`` is removed.
+    """
+    return _run(scene, out, cycles=cycles, progress=progress, spawn=spawn, connect=connect)
+
+
+def check_resume(out: str | Path) -> tuple[Scene, dict, dict]:
+    """The scene, checkpoint metadata and arrays to continue the recording ``out``.
+
+    Raises :class:`RecordingError` saying what is wrong (no recording, no checkpoint, an
+    unreadable one, one of another schema or tigrain version, one that does not belong to
+    this file, a run with no cycle left). Reads files only: no Taichi.
+    """
+    out = Path(out)
+    ckpt = checkpoint_path(out)
+    if out.suffix != ".rrd":
+        raise RecordingError(f"cannot resume '{out}': a recording ends in .rrd")
+    if not out.is_file():
+        raise RecordingError(f"cannot resume '{out}': no such recording")
+    if not ckpt.is_file():
+        raise RecordingError(
+            f"cannot resume '{out}': there is no checkpoint '{ckpt}' beside it (the run completed, "
+            "stopped before its first checkpoint, or ran with record.checkpoint_cycles = 0); "
+            "run the scene again without --resume")
+    try:
+        extra, arrays = read_checkpoint(ckpt)
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as exc:
+        raise RecordingError(f"cannot resume '{out}': checkpoint '{ckpt}' is not readable ({exc})"
+                             ) from None
+    if extra.get("kind") != CHECKPOINT_KIND:
+        raise RecordingError(f"cannot resume '{out}': '{ckpt}' is not a checkpoint of `tigrain run`")
+    if extra.get("format") != CHECKPOINT_FORMAT:
+        raise RecordingError(f"cannot resume '{out}': checkpoint '{ckpt}' has format "
+                             f"{extra.get('format')!r}, this tigrain reads {CHECKPOINT_FORMAT}")
+    schema, version = extra.get("schema_version"), extra.get("tigrain_version")
+    if schema != SCHEMA_VERSION or version != __version__:
+        raise RecordingError(
+            f"cannot resume '{out}': it was started by tigrain {version} (recording schema "
+            f"version {schema}); this is tigrain {__version__} (schema version {SCHEMA_VERSION}). "
+            "A resumed run must be written by the release that started it: resume it with that "
+            "release, or run the scene again")
+    rec = extra["recording"]
+    size = out.stat().st_size
+    why = None
+    if size < rec["bytes"]:
+        why = f"the file holds {size} bytes, fewer than the {rec['bytes']} written at the checkpoint"
+    elif _fingerprint(out, rec["bytes"]) != rec:
+        why = "the file's content differs from the one the checkpoint was written with"
+    if why:
+        raise RecordingError(
+            f"cannot resume '{out}': checkpoint '{ckpt}' does not belong to this recording "
+            f"(written for recording id {extra.get('recording_id')} at cycle "
+            f"{extra.get('cycles_done')}; {why}); run the scene again without --resume")
+    if extra["cycles_done"] >= extra["cycles"]:
+        raise RecordingError(f"cannot resume '{out}': the checkpoint is at the last cycle "
+                             f"({extra['cycles']}); nothing is left to run")
+    try:
+        scene = scene_from_dict(tomllib.loads(extra["scene_toml"]))
+    except (TigrainError, tomllib.TOMLDecodeError) as exc:
+        raise RecordingError(f"cannot resume '{out}': the checkpoint's scene does not load "
+                             f"({exc})") from None
+    return scene, extra, arrays
+
+
+def resume_run(out: str | Path, *, progress: bool = True, spawn: bool = False,
+               connect: str | None = None) -> RunResult:
+    """Continue the run recorded in ``out`` from its last checkpoint to the end.
+
+    The recording is cut back to its length at the checkpoint and the rest of the run is
+    appended with the same recording id; the scene and the number of cycles are the
+    checkpoint's. Raises :class:`RecordingError` (from :func:`check_resume`) before any
+    Taichi kernel runs when there is nothing valid to resume.
+    """
+    scene, extra, arrays = check_resume(out)
+    return _run(scene, out, cycles=int(extra["cycles"]), progress=progress, spawn=spawn,
+                connect=connect, resume=(extra, arrays))
+
+
+def _run(scene: Scene, out: str | Path | None, *, cycles: int | None, progress: bool,
+         spawn: bool, connect: str | None, resume: tuple[dict, dict] | None = None,
+         ) -> RunResult:
     from .recorder import Recorder, install_stop_handlers
 
     t_start = wallclock.perf_counter()
     recorder = None
     restore = None
+    ckpt = None
+    every = scene.record.checkpoint_cycles
+    extra, arrays = resume if resume is not None else ({}, {})
+    wall_before = float(extra.get("wall_time_s", 0.0))
     if out is not None:
-        recorder = Recorder(out, scene=scene_to_flat(scene), scene_toml=scene_to_toml(scene),
-                            version=__version__, schema_version=SCHEMA_VERSION,
-                            spawn=spawn, connect=connect)
+        out = Path(out)
+        if checkpoint_path(out).is_dir():
+            raise RecordingError(f"cannot write checkpoints of '{out}': '{checkpoint_path(out)}' "
+                                 "is a folder")
+        common = dict(scene=scene_to_flat(scene), scene_toml=scene_to_toml(scene),
+                      version=__version__, schema_version=SCHEMA_VERSION, spawn=spawn,
+                      connect=connect)
+        if resume is None:
+            recorder = Recorder(out, **common)
+            checkpoint_path(out).unlink(missing_ok=True)  # an earlier run's: not this file's
+        else:
+            recorder = Recorder(out, recording_id=extra["recording_id"],
+                                append_after=int(extra["recording"]["bytes"]), **common)
+        ckpt = checkpoint_path(out) if every > 0 else None
         restore = install_stop_handlers(recorder)
     collector = _Collector()
+    if resume is not None:
+        names = [k[len("cycle_"):] for k in arrays if k.startswith("cycle_")]
+        collector.cycles.add(arrays["cycles_n"], {k: arrays["cycle_" + k] for k in names})
+        collector.openings = int(extra.get("openings", 0))
     prog = ProgressObserver() if progress else None
     rec_obs = None
-    result = RunResult(scene=scene, out=Path(out) if out else None)
+    result = RunResult(scene=scene, out=out)
+    n_cycles = scene.load.cycles if cycles is None else cycles
+
+    def save_checkpoint(c: int) -> None:
+        rec_obs.flush_series()
+        n_bytes = recorder.flush()
+        n, cols = collector.cycles.peek()
+        meta = {
+            "kind": CHECKPOINT_KIND, "format": CHECKPOINT_FORMAT,
+            "tigrain_version": __version__, "schema_version": SCHEMA_VERSION,
+            "recording_id": recorder.recording_id, "recording": _fingerprint(out, n_bytes),
+            "scene_toml": scene_to_toml(scene), "cycles": int(n_cycles), "cycles_done": int(c),
+            "recorder": recorder.state(), "openings": int(collector.openings),
+            "wall_time_s": wall_before + wallclock.perf_counter() - t_start,
+        }
+        saved = {**rec_obs.state_arrays(), "cycles_n": n.astype(np.int64)}
+        saved.update({"cycle_" + k: v for k, v in cols.items()})
+        try:
+            sim.save_checkpoint(ckpt, meta, saved)
+        except OSError as exc:
+            raise RecordingError(
+                f"cannot write checkpoint '{ckpt}': {exc.strerror or exc}; the run stopped "
+                f"(the recording holds every cycle up to {c})") from None
+
     try:
         sim = Simulation(scene)
+        if resume is not None:
+            sim.load_checkpoint(checkpoint_path(out))
         if recorder is not None:
             rec_obs = RecordingObserver(recorder, sim)
+            if resume is not None:
+                rec_obs.restore_arrays(arrays)
+                recorder.restore_state(extra["recorder"])
         sim.observer = Fanout(rec_obs, prog, collector)
-        sim.setup()
+        if resume is None:
+            sim.setup()
         st = sim.states[0]
         result.bed, result.deposition, result.static = st.equilibrium, st.deposition, st.static
-        n_cycles = scene.load.cycles if cycles is None else cycles
         if scene.sleeper.enabled and n_cycles > 0:
-            sim.load_cycles(n_cycles)
+            sim.load_cycles(n_cycles, checkpoint_every=every if ckpt is not None else 0,
+                            on_checkpoint=save_checkpoint)
         else:
             sim.observer.on_phase(0, "loading", {"cycles": 0})  # writes the set-up frames
         result.wall_time = dict(sim.wall_time)
     except BaseException as exc:
         result.stop_reason = _reason(exc)
         if recorder is not None and not recorder.closed:
-            if rec_obs is not None:
-                rec_obs.close()
-            recorder.close(reason=getattr(exc, "reason", result.stop_reason), ok=False)
+            try:
+                if rec_obs is not None:
+                    rec_obs.close()
+                recorder.close(reason=getattr(exc, "reason", result.stop_reason), ok=False)
+            except RecordingError:
+                pass  # the recorder kept the file readable; the first error is the one to report
         raise
     finally:
         if prog is not None:
@@ -363,13 +598,15 @@ def run_scene(scene: Scene, out: str | Path | None, *, cycles: int | None = None
         result.cycle_peak_acc = cols["peak_acceleration"]
         result.cycle_acc_amplitude = cols["acceleration_amplitude"]
     result.openings = collector.openings
-    result.wall_time["total"] = wallclock.perf_counter() - t_start
+    result.wall_time["total"] = wall_before + wallclock.perf_counter() - t_start
     if recorder is not None:
         rec_obs.close()
         for k, v in result.bed.items():
             recorder.set_property(f"bed.{k}", float(v))
         recorder.set_property("wall_time_s", result.wall_time["total"])
-        recorder.close(reason="completed", ok=True)
+        recorder.close(reason="completed", ok=True, footer=False)
+        checkpoint_path(out).unlink(missing_ok=True)  # before the file changes (add_footer)
+        recorder.add_footer()
     return result
 
 

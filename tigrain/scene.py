@@ -115,7 +115,7 @@ class Sleeper:
     enabled: bool = _f(True, compile=True, doc="place a sleeper on the bed")
     width_fraction: float = _f(0.5, doc="sleeper width / R: 0.5 partially, 1 fully confined",
                                check=fraction_open)
-    mass: float = _f(5.0, doc="sleeper mass m_s, kg", check=positive)
+    mass: float = _f(100.0, doc="sleeper mass m_s, kg (docs/calibration.md)", check=positive)
     height: float = _f(0.02, doc="sleeper thickness (drawing and contact box), m",
                        check=positive)
     drop_height: float = _f(0.0, doc="gap between the bed top and the sleeper at placement, m",
@@ -184,6 +184,14 @@ class Record:
     openings: bool = _f(True, compile=True, doc="record every contact opening")
     openings_capacity: int = _f(200000, compile=True, doc="opening events per sample buffer",
                                 check=positive)
+    fields: bool = _f(True, doc="coordination and solid-fraction maps (/fields), averaged "
+                                "over the loading frames from cycle record.fields_start")
+    fields_start: int = _f(1, doc="first load cycle whose frames enter the maps",
+                           check=positive)
+    checkpoint_cycles: int = _f(10, doc="save the run's state beside its recording every this "
+                                        "many load cycles (OUT.ckpt.npz; `tigrain run --resume "
+                                        "OUT.rrd` continues from the last one); 0 = never",
+                                check=non_negative)
 
 
 @dataclass(frozen=True)

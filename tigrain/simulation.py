@@ -325,21 +325,35 @@ class Simulation:
     HOST_FIELDS = ("phase", "setup_time", "y0", "dt_load", "steps_per_sample", "cycles_done",
                    "equilibrium", "deposition", "static")
 
-    def save_checkpoint(self, path) -> None:
+    def save_checkpoint(self, path, extra: dict | None = None,
+                        arrays: dict[str, np.ndarray] | None = None) -> None:
         """Write the whole state (engine fields, host bookkeeping, parameters) to ``path``
-        (.npz), atomically: a temporary file renamed over the target."""
+        (.npz), atomically: a temporary file renamed over the target.
+
+        ``extra`` (JSON-able) and ``arrays`` are stored beside it for the caller and come
+        back from :func:`read_checkpoint`. A failed write leaves the previous checkpoint.
+        """
         import json
         import os
 
-        arrays = self.engine.state_arrays()
+        state = self.engine.state_arrays()
         host = [{k: _jsonable(getattr(st, k)) for k in self.HOST_FIELDS} for st in self.states]
         meta = {"host": host, "compile_key": repr(self.layout),
-                "scenes": [st.scene.name for st in self.states]}
+                "scenes": [st.scene.name for st in self.states], "extra": extra or {}}
         tmp = f"{path}.tmp"
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, params=self.params, meta=np.array(json.dumps(meta)),
-                                **{f"field_{k}": v for k, v in arrays.items()})
-        os.replace(tmp, path)
+        try:
+            with open(tmp, "wb") as fh:
+                np.savez_compressed(fh, params=self.params, meta=np.array(json.dumps(meta)),
+                                    **{f"field_{k}": v for k, v in state.items()},
+                                    **{f"extra_{k}": np.asarray(v)
+                                       for k, v in (arrays or {}).items()})
+            os.replace(tmp, path)
+        except BaseException:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+            raise
 
     def load_checkpoint(self, path) -> None:
         """Restore a state written by :meth:`save_checkpoint` for the same batch layout."""
@@ -347,6 +361,9 @@ class Simulation:
 
         with np.load(path, allow_pickle=False) as data:
             meta = json.loads(str(data["meta"]))
+            if len(meta["host"]) != len(self.states):
+                raise SimulationError(f"checkpoint {path} holds {len(meta['host'])} scenes, "
+                                      f"this run has {len(self.states)}")
             try:  # the field shapes decide compatibility (the integrator may differ)
                 self.engine.restore_arrays({k[6:]: data[k] for k in data.files
                                             if k.startswith("field_")})
@@ -359,6 +376,34 @@ class Simulation:
             for k, v in h.items():
                 setattr(st, k, v)
         self._push_params()
+
+    def adopt_state(self, path) -> list[str]:
+        """Continue the bed of a checkpoint written by a run with other settings (another
+        integrator, precision, stiffness or time step): grain and sleeper states and the
+        contacts with their history are taken over; what this layout holds and the
+        checkpoint's does not (the Gear derivatives of a Verlet state, say) restarts from
+        zero, and every parameter comes from this run's scenes. Returns the fields not
+        taken over. The checkpoint must hold as many scenes and grains."""
+        import json
+
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            if len(meta["host"]) != len(self.states):
+                raise SimulationError(f"checkpoint {path} holds {len(meta['host'])} scenes, "
+                                      f"this run has {len(self.states)}")
+            arrays = {k[6:]: data[k] for k in data.files if k.startswith("field_")}
+            sleeper_on = data["params"][:, Engine.P_SLEEPER_ON].copy()
+        arrays.pop("param", None)
+        if arrays["grain_q"].shape[1] != self.layout.n_grains:
+            raise SimulationError(f"checkpoint {path} holds {arrays['grain_q'].shape[1]} "
+                                  f"grains, this run has {self.layout.n_grains}")
+        kept = self.engine.restore_arrays(arrays, partial=True)
+        for s, (st, h) in enumerate(zip(self.states, meta["host"])):
+            for k, v in h.items():
+                setattr(st, k, v)
+            self._write_params(s, sleeper_on=int(sleeper_on[s] > 0 and self.layout.sleeper))
+        self._push_params()
+        return kept
 
     # -- stepping ------------------------------------------------------------------------
     def _advance(self, n_samples: int, steps: np.ndarray) -> np.ndarray:
@@ -501,14 +546,35 @@ class Simulation:
             self.static_load()
         self.wall_time["setup"] = wallclock.perf_counter() - t0
 
-    def load_cycles(self, cycles: int | None = None) -> None:
-        """Phase 4: ``cycles`` load cycles (default ``load.cycles``) on every scene."""
+    def load_cycles(self, cycles: int | None = None, *, checkpoint_every: int = 0,
+                    on_checkpoint=None) -> None:
+        """Phase 4: ``cycles`` load cycles (default ``load.cycles``) on every scene.
+
+        On a state that already did load cycles (a :meth:`load_checkpoint` of a state
+        written during loading, or an earlier call) it continues with the next cycle: the
+        same steps as an uninterrupted run, so the same results to the bit. ``on_checkpoint(c)`` is called after every
+        ``checkpoint_every``-th cycle ``c`` but the last (0: never).
+        """
         e = self.engine
         S = len(self.states)
         steps = np.zeros(S, dtype=np.int64)
         n_frame = self.layout.sample_capacity
+        done = {st.cycles_done for st in self.states if st.phase == "loading"}
+        resuming = bool(done) and max(done) > 0
+        if resuming and (len(done) > 1 or any(st.phase != "loading" for st in self.states)):
+            raise SimulationError("the scenes of this batch are at different points of the "
+                                  f"load (cycles done: {sorted(done)}); cannot continue")
+        start = max(done) if resuming else 0
         for s, st in enumerate(self.states):
             rec = st.scene.record
+            if rec.samples_per_cycle // rec.frames_per_cycle != n_frame:
+                raise SceneError("record.frames_per_cycle", rec.frames_per_cycle,
+                                 "samples per frame must agree across a batch")
+            if resuming:  # dt, steps, y0 and the parameters come from the checkpoint
+                steps[s] = st.steps_per_sample
+                self.observer.on_phase(s, "loading resumed", {
+                    "cycle": start, "time": float(e.time.to_numpy()[s])})
+                continue
             T = st.scene.period
             spc = rec.samples_per_cycle
             st.steps_per_sample = max(1, math.ceil(T / (spc * st.scene.solver.dt)))
@@ -517,24 +583,23 @@ class Simulation:
             st.y0 = float(e.sleeper_q.to_numpy()[s, 1])
             st.phase = "loading"
             self._write_params(s, dt=st.dt_load, load_on=1)
-            if rec.samples_per_cycle // rec.frames_per_cycle != n_frame:
-                raise SceneError("record.frames_per_cycle", rec.frames_per_cycle,
-                                 "samples per frame must agree across a batch")
             self.observer.on_phase(s, "loading", {"dt": st.dt_load, "y0": st.y0,
                                                   "steps_per_sample": st.steps_per_sample})
-        self._push_params()
-        t = np.zeros(S)
-        e.time.from_numpy(t)
-        e.energy_acc.fill(0.0)
+        if not resuming:
+            self._push_params()
+            t = np.zeros(S)
+            e.time.from_numpy(t)
+            e.energy_acc.fill(0.0)
         e.event_count.fill(0)
         e.reset_accumulators()
         n_cycles = max(st.scene.load.cycles for st in self.states) if cycles is None \
             else cycles
         frames_per_cycle = self.states[0].scene.record.samples_per_cycle // n_frame
-        for s in range(S):
-            self.observer.on_frame(s, "time", 0.0, self.snapshot(s))
+        if not resuming:
+            for s in range(S):
+                self.observer.on_frame(s, "time", 0.0, self.snapshot(s))
         t0 = wallclock.perf_counter()
-        for c in range(1, n_cycles + 1):
+        for c in range(start + 1, n_cycles + 1):
             for f in range(frames_per_cycle):
                 buf = self._advance(n_frame, steps)
                 self._emit_openings()
@@ -562,8 +627,12 @@ class Simulation:
             elapsed = wallclock.perf_counter() - t0
             self.observer.on_progress(c, n_cycles, {
                 "phase": "loading", "time": float(c * self.states[0].scene.period),
-                "steps_per_s": c * frames_per_cycle * n_frame * int(steps.max()) / elapsed,
+                "steps_per_s": (c - start) * frames_per_cycle * n_frame * int(steps.max())
+                / elapsed,
             })
+            if on_checkpoint is not None and checkpoint_every > 0 \
+                    and c % checkpoint_every == 0 and c < n_cycles:
+                on_checkpoint(c)
         self.wall_time["loading"] = wallclock.perf_counter() - t0
 
     def _derived(self, st: SceneState, ch: dict) -> dict:
@@ -646,6 +715,19 @@ class Simulation:
             "max_overlap": float(depth.max()) if depth.size else 0.0,
             "mean_overlap": float(depth.mean()) if depth.size else 0.0,
         }
+
+
+def read_checkpoint(path) -> tuple[dict, dict[str, np.ndarray]]:
+    """``(extra, arrays)`` stored with :meth:`Simulation.save_checkpoint`, without a
+    Simulation (no Taichi); ``extra`` also gets the host bookkeeping under ``"host"``."""
+    import json
+
+    with np.load(path, allow_pickle=False) as data:
+        meta = json.loads(str(data["meta"]))
+        arrays = {k[6:]: data[k] for k in data.files if k.startswith("extra_")}
+    extra = dict(meta.get("extra", {}))
+    extra["host"] = meta["host"]
+    return extra, arrays
 
 
 def _jsonable(v):

@@ -623,6 +623,20 @@ def execute_batch(tasks: list[dict[str, Any]], in_process: bool = False,
         return [_execute_one(t, in_process, echo) for t in tasks]
 
 
+def _resumable(path: Path, scene) -> bool:
+    """Whether the interrupted recording at ``path`` has a checkpoint of this very scene
+    (``tigrain.run.check_resume``), so that the run goes on from it."""
+    from .run import check_resume
+
+    if not path.exists():
+        return False
+    try:
+        saved, _, _ = check_resume(path)
+    except TigrainError:
+        return False
+    return scene_to_toml(saved) == scene_to_toml(scene)
+
+
 def _execute_one(task: dict[str, Any], in_process: bool, echo: bool) -> dict[str, Any]:
     path, log = Path(task["path"]), Path(task["log"])
     t0 = wallclock.perf_counter()
@@ -636,13 +650,17 @@ def _execute_one(task: dict[str, Any], in_process: bool, echo: bool) -> dict[str
         from .scene import scene_from_dict
 
         scene = scene_from_dict(tomllib.loads(task["scene_toml"]))
-        path.unlink(missing_ok=True)  # an interrupted or stale recording: from scratch
         # The run's progress lines (a plain stream: no bar) and Taichi's banners go to the log.
         with contextlib.redirect_stderr(stream), (
                 contextlib.nullcontext() if in_process else contextlib.redirect_stdout(stream)):
-            from .run import run_scene
+            from .run import resume_run, run_scene
 
-            run_scene(scene, path, progress=True)
+            if _resumable(path, scene):
+                stream.write("resuming from its checkpoint\n")
+                resume_run(path, progress=True)
+            else:
+                path.unlink(missing_ok=True)  # an interrupted or stale recording: anew
+                run_scene(scene, path, progress=True)
         outcome["wall_time_s"] = wallclock.perf_counter() - t0
         outcome["status"] = "completed"
         try:

@@ -1,0 +1,167 @@
+"""Speed against error: settlement, B and permanent contacts against a converged reference.
+
+Every variant starts from the same bed (deposited and statically loaded once at the
+scene's defaults, cached like ``tigrain bench``) and runs the same load cycles in its own
+process (one thread), so that wall times compare and f32 gets its own Taichi runtime.
+The reference is the smallest time step with the stiffest contacts tried, in f64. Errors:
+
+* settlement: RMS over the cycles of ``h(n) - h_ref(n)``, over the range of ``h_ref``;
+* B: ``|B - B_ref| / |B_ref|`` of the log-law fits over all cycles;
+* permanent contacts: RMS of ``z(n) - z_ref(n)`` over the mean of ``z_ref``.
+
+    python benchmarks/speed_error.py --scene assets/scenes/quick.toml --cycles 20 \\
+        --json runs/speed_error_quick.json --plot docs/figures/speed_error_quick.png
+
+A granular bed is chaotic: two runs that differ in round-off part ways after enough
+contacts open and close, so errors grow with the number of cycles for every variant;
+the comparison is over a fixed number of cycles from one state.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+#: name -> overrides on top of the scene; the first is the reference.
+VARIANTS = {
+    "reference (dt 2.5e-7, c_n 500)": ["solver.dt=2.5e-7", "contact.c_n=500", "contact.c_t=500"],
+    "verlet dt 5e-7": ["solver.dt=5e-7"],
+    "verlet dt 1e-6": ["solver.dt=1e-6"],
+    "verlet dt 2e-6 (default)": [],
+    "verlet dt 4e-6": ["solver.dt=4e-6"],
+    "gear 4 dt 2e-6": ["solver.integrator=gear", "solver.gear_values=4"],
+    "gear 5 dt 2e-6": ["solver.integrator=gear", "solver.gear_values=5"],
+    "gear 5 dt 1e-6": ["solver.integrator=gear", "solver.gear_values=5", "solver.dt=1e-6"],
+    "verlet f32 dt 2e-6": ["solver.precision=f32"],
+    "c_n 2000 (softer)": ["contact.c_n=2000", "contact.c_t=2000"],
+    "skin 0.1 r (rebuild often)": ["solver.skin=0.1"],
+    "skin 0.6 r (rebuild rarely)": ["solver.skin=0.6"],
+}
+
+
+def _child(scene_path, base, overrides, cycles, bed, queue):
+    os.dup2(2, 1)  # Taichi's banner off stdout
+    os.environ["TIGRAIN_THREADS"] = "1"
+    try:
+        from tigrain.scene import load_scene
+        from tigrain.simulation import Observer, Simulation
+
+        class Cycles(Observer):
+            def __init__(self):
+                self.h, self.z = [], []
+
+            def on_cycles(self, s, n, values):
+                self.h.append(float(values["settlement"][0]))
+                self.z.append(float(values["permanent_contacts"][0]))
+
+        scene = load_scene(scene_path, [*base, *overrides, f"load.cycles={cycles}"])
+        obs = Cycles()
+        sim = Simulation(scene, observer=obs)
+        sim.adopt_state(bed)
+        sim.step(0)  # compile outside the timing (no step taken)
+        t0 = time.perf_counter()
+        sim.load_cycles(cycles)
+        queue.put({"h": obs.h, "z": obs.z, "wall_s": time.perf_counter() - t0,
+                   "dt": sim.states[0].dt_load})
+    except Exception as exc:  # reported by the parent
+        queue.put({"error": f"{type(exc).__name__}: {exc}"})
+
+
+def run_variant(scene_path, base, overrides, cycles, bed) -> dict:
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    p = ctx.Process(target=_child, args=(scene_path, base, overrides, cycles, str(bed), queue))
+    p.start()
+    out = queue.get()
+    p.join()
+    return out
+
+
+def main(argv=None) -> int:
+    from analysis.settlement import fit_log_law
+    from apps.bench import settled_batch
+    from tigrain.scene import load_scene
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--scene", default=str(ROOT / "assets" / "scenes" / "quick.toml"))
+    ap.add_argument("--set", dest="overrides", action="append", default=[])
+    ap.add_argument("--cycles", type=int, default=20)
+    ap.add_argument("--only", action="append", help="run only variants whose name has this")
+    ap.add_argument("--json")
+    ap.add_argument("--plot")
+    args = ap.parse_args(argv)
+
+    base = [*args.overrides, "record.openings=false"]
+    _, bed = settled_batch([load_scene(args.scene, base)])  # deposited once, cached
+    names = [n for n in VARIANTS if not args.only or any(o in n for o in args.only)]
+    ref_name = next(iter(VARIANTS))
+    if ref_name not in names:
+        names.insert(0, ref_name)
+    results = {}
+    for name in names:
+        r = run_variant(args.scene, base, VARIANTS[name], args.cycles, bed)
+        if "error" in r:
+            print(f"{name}: failed: {r['error']}", flush=True)
+            continue
+        results[name] = r
+        print(f"{name}: {r['wall_s']:.1f} s", flush=True)
+    ref = results[ref_name]
+    n = np.arange(1, args.cycles + 1)
+    h_ref, z_ref = np.array(ref["h"]), np.array(ref["z"])
+    B_ref = fit_log_law(n, h_ref).B
+    records = []
+    print(f"\n{'variant':32s} {'wall s':>7s} {'speed-up':>8s} {'h err':>8s} {'B err':>8s} "
+          f"{'z err':>8s}")
+    for name, r in results.items():
+        h, z = np.array(r["h"]), np.array(r["z"])
+        rec = {
+            "variant": name, "overrides": VARIANTS[name], "wall_s": r["wall_s"],
+            "dt": r["dt"], "cycles": args.cycles,
+            "settlement_error": float(np.sqrt(np.mean((h - h_ref) ** 2)) / np.ptp(h_ref)),
+            "B_error": float(abs(fit_log_law(n, h).B - B_ref) / abs(B_ref)),
+            "permanent_error": float(np.sqrt(np.mean((z - z_ref) ** 2)) / np.mean(z_ref)),
+        }
+        records.append(rec)
+        print(f"{name:32s} {rec['wall_s']:7.1f} {ref['wall_s'] / rec['wall_s']:8.2f} "
+              f"{rec['settlement_error']:8.3f} {rec['B_error']:8.3f} "
+              f"{rec['permanent_error']:8.3f}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(records, indent=1))
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(1, 3, figsize=(14, 4.5))
+        for ax, key, label in zip(axes, ("settlement_error", "B_error", "permanent_error"),
+                                  ("settlement h(n), RMS / range", "B, relative",
+                                   "permanent contacts z(n), RMS / mean")):
+            for k, rec in enumerate(records[1:]):
+                ax.scatter(rec["wall_s"], rec[key], color=f"C{k % 10}", label=rec["variant"])
+            ax.set_xscale("log")
+            ax.set_yscale("symlog", linthresh=1e-3)
+            ax.set_xlabel("wall time (s)")
+            ax.set_title(f"error of {label}", fontsize=9)
+            ax.grid(alpha=0.3)
+        axes[0].legend(fontsize=6)
+        fig.suptitle(f"{Path(args.scene).name}: {args.cycles} cycles from one bed, against "
+                     f"{ref_name} ({ref['wall_s']:.0f} s)", fontsize=10)
+        fig.tight_layout()
+        fig.savefig(args.plot, dpi=110)
+        print(f"plot: {args.plot}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,374 @@
+"""Failure safety: stopped runs leave readable recordings, resume equals uninterrupted.
+
+Real ``tigrain run assets/scenes/quick.toml`` subprocesses are stopped by SIGINT, SIGTERM or
+SIGKILL at a seeded random moment after their first checkpoint (during loading): the
+recording reads back with its stop reason (none for SIGKILL) and holds a prefix of the
+uninterrupted run; ``tigrain run --resume`` then completes it into one recording, same
+recording id, whose data equal the uninterrupted run's bit for bit (the reference run of
+``test_determinism.py``). A full disk (a file size limit) stops a run with an error and a
+readable recording that says why; unwritable outputs and invalid resumes are errors before
+any simulation starts.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import shutil
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from analysis.io import RecordingReadError, load_run
+from recordings import bare_recording
+from test_determinism import (CHECKPOINT_EVERY, CYCLES, ROOT, SCENE, SCENE_ARGS,
+                              assert_same_data, check_ok, child_env, command, finish,
+                              reference, start_run)
+
+#: Exit status and recorded stop reason of a run stopped by each signal.
+STOPS = {
+    signal.SIGINT: (130, "interrupted (KeyboardInterrupt)"),
+    signal.SIGTERM: (128 + signal.SIGTERM, "terminated by SIGTERM"),
+    signal.SIGKILL: (-signal.SIGKILL, None),
+}
+
+
+def checkpoint_of(out: Path) -> Path:
+    return out.with_suffix(".ckpt.npz")
+
+
+def stop_during_loading(runs: dict[int, Path], seed: int) -> dict[int, subprocess.CompletedProcess]:
+    """Start one run per signal at once; send each its signal a seeded random time after
+    the run's first checkpoint (so during loading, with a checkpoint to resume from)."""
+    rng = random.Random(seed)
+    delays = {sig: rng.uniform(0.05, 0.8) for sig in runs}
+    procs = {sig: start_run(out) for sig, out in runs.items()}
+    due: dict[int, float] = {}
+    pending = set(runs)
+    deadline = time.monotonic() + 300
+    try:
+        while pending:
+            now = time.monotonic()
+            assert now < deadline, "no checkpoint within 300 s"
+            for sig in sorted(pending):
+                if procs[sig].poll() is not None:
+                    done = finish(procs[sig])
+                    pytest.fail(f"the {signal.Signals(sig).name} run ended before its signal "
+                                f"(status {done.returncode}):\n{done.stderr[-3000:]}")
+                if sig not in due and checkpoint_of(runs[sig]).exists():
+                    due[sig] = now + delays[sig]
+                if sig in due and due[sig] <= now:
+                    procs[sig].send_signal(sig)
+                    pending.discard(sig)
+            time.sleep(0.01)
+        return {sig: finish(proc) for sig, proc in procs.items()}
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+
+
+def resume(out: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(command("run", "--resume", str(out), "--no-progress"), cwd=ROOT,
+                          env=child_env(), capture_output=True, text=True, timeout=300)
+
+
+def assert_prefix_of(stopped, full) -> None:
+    """Every cycle and sample of ``stopped`` is the uninterrupted run's, in order."""
+    for a, b in ((stopped.cycle_settlement, full.cycle_settlement),
+                 (stopped.settlement, full.settlement), (stopped.force, full.force)):
+        n = len(a[0])
+        assert 0 < n <= len(b[0])
+        np.testing.assert_array_equal(a[0], b[0][:n])
+        np.testing.assert_array_equal(a[1], b[1][:n])
+
+
+def check_resumed(out: Path, stopped, full) -> None:
+    """Resume ``out`` (the recording ``stopped`` read back) and compare with ``full``."""
+    done = resume(out)
+    check_ok(done)
+    resumed = load_run(out)
+    assert resumed.recording_id == stopped.recording_id
+    assert resumed.properties["recording.start_time"] == stopped.properties["recording.start_time"]
+    assert resumed.ok and resumed.stop_reason == "completed" and not resumed.truncated
+    assert_same_data(full, resumed, resumed=True)
+    assert any(e.text.startswith("loading resumed") for e in resumed.log())
+    assert not checkpoint_of(out).exists()
+
+
+def kill_resumed_after_its_next_checkpoint(out: Path) -> int | None:
+    """Resume ``out`` and SIGKILL it once it wrote a checkpoint of its own; return that
+    checkpoint's cycle (None when the run completed first: no checkpoint was left to write)."""
+    from tigrain.simulation import read_checkpoint
+
+    def cycles_done() -> int:
+        return read_checkpoint(checkpoint_of(out))[0]["cycles_done"]
+
+    first = cycles_done()
+    proc = subprocess.Popen(command("run", "--resume", str(out), "--no-progress"), cwd=ROOT,
+                            env=child_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        deadline = time.monotonic() + 300
+        while proc.poll() is None and cycles_done() == first:
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        if proc.poll() is not None:
+            check_ok(finish(proc))
+            return None
+        proc.kill()
+        assert finish(proc).returncode == -signal.SIGKILL
+        return cycles_done()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.fixture(scope="module")
+def stopped(tmp_path_factory) -> dict[int, Path]:
+    """Runs stopped by SIGINT, SIGTERM and SIGKILL during loading (run at the same time);
+    their recordings and checkpoints, left as the stops left them (tests work on copies)."""
+    folder = tmp_path_factory.mktemp("stopped")
+    runs = {sig: folder / f"{signal.Signals(sig).name}.rrd" for sig in STOPS}
+    results = stop_during_loading(runs, seed=7)
+    for sig, done in results.items():
+        assert done.returncode == STOPS[sig][0], (signal.Signals(sig).name, done.stderr[-2000:])
+    return runs
+
+
+@pytest.fixture(scope="module")
+def killed(stopped) -> Path:
+    return stopped[signal.SIGKILL]
+
+
+def copy_run(src: Path, folder: Path, name: str = "run") -> Path:
+    out = folder / f"{name}.rrd"
+    shutil.copyfile(src, out)
+    if checkpoint_of(src).exists():
+        shutil.copyfile(checkpoint_of(src), checkpoint_of(out))
+    return out
+
+
+# ------------------------------------------------------------------------- stop and resume
+
+
+def test_sigkill_leaves_a_readable_prefix_and_resumes_twice_to_the_result(killed,
+                                                                          tmp_path_factory,
+                                                                          tmp_path):
+    full = load_run(reference(tmp_path_factory))
+    out = copy_run(killed, tmp_path)
+    stopped = load_run(out)
+    assert stopped.stop_reason is None and not stopped.ok
+    assert stopped.scene == full.scene
+    assert len(stopped.cycle_settlement[0]) >= CHECKPOINT_EVERY
+    assert len(stopped.cycle_settlement[0]) < CYCLES
+    assert_prefix_of(stopped, full)
+    # a resumed run killed in turn (after a checkpoint of its own) resumes as well
+    cycle = kill_resumed_after_its_next_checkpoint(out)
+    if cycle is not None:
+        again = load_run(out)
+        assert again.recording_id == stopped.recording_id and again.stop_reason is None
+        assert len(again.cycle_settlement[0]) >= cycle
+        assert_prefix_of(again, full)
+        check_resumed(out, stopped, full)
+    else:
+        again = load_run(out)
+        assert again.ok and again.recording_id == stopped.recording_id
+        assert_same_data(full, again, resumed=True)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_closes_with_its_reason(sig, stopped, tmp_path_factory):
+    full = load_run(reference(tmp_path_factory))
+    stopped_run = load_run(stopped[sig])
+    assert stopped_run.stop_reason == STOPS[sig][1]
+    assert not stopped_run.ok and not stopped_run.truncated
+    assert_prefix_of(stopped_run, full)
+    assert checkpoint_of(stopped[sig]).exists()  # kept for --resume
+
+
+def test_sigterm_stopped_run_resumes_to_the_uninterrupted_result(stopped, tmp_path_factory,
+                                                                 tmp_path):
+    """The closed recording (reason and all) is cut back to the checkpoint and continued.
+    (SIGINT closes the recording the same way.)"""
+    full = load_run(reference(tmp_path_factory))
+    out = copy_run(stopped[signal.SIGTERM], tmp_path)
+    check_resumed(out, load_run(out), full)
+    # the completed file got Rerun's footer (index) back
+    verify = subprocess.run([sys.executable, "-m", "rerun", "rrd", "verify", str(out)],
+                            capture_output=True, text=True, timeout=120)
+    assert verify.returncode == 0, verify.stderr
+
+
+# ------------------------------------------------------------------------------ bad resumes
+
+
+def cli(capsys, *args: str) -> tuple[int, str]:
+    from apps.cli import main
+
+    code = main(list(args))
+    return code, capsys.readouterr().err
+
+
+def test_resume_refuses_what_it_cannot_continue(killed, tmp_path_factory, tmp_path, capsys):
+    """Each refusal names the problem, before any simulation, and changes no file."""
+    complete = copy_run(reference(tmp_path_factory), tmp_path, "complete")
+    code, err = cli(capsys, "run", "--resume", str(complete))
+    assert code == 2 and "there is no checkpoint" in err and "without --resume" in err
+
+    code, err = cli(capsys, "run", "--resume", str(tmp_path / "absent.rrd"))
+    assert code == 2 and "no such recording" in err
+
+    # a checkpoint beside a recording it was not written for
+    other = copy_run(reference(tmp_path_factory), tmp_path, "other")
+    shutil.copyfile(checkpoint_of(killed), checkpoint_of(other))
+    before = other.read_bytes()
+    code, err = cli(capsys, "run", "--resume", str(other))
+    assert code == 2 and "does not belong to this recording" in err
+    assert other.read_bytes() == before
+
+    # a recording cut shorter than the checkpoint's length
+    short = copy_run(killed, tmp_path, "short")
+    short.write_bytes(short.read_bytes()[:1000])
+    code, err = cli(capsys, "run", "--resume", str(short))
+    assert code == 2 and "fewer than" in err
+
+    # an unreadable checkpoint
+    garbled = copy_run(killed, tmp_path, "garbled")
+    checkpoint_of(garbled).write_bytes(b"not a checkpoint")
+    code, err = cli(capsys, "run", "--resume", str(garbled))
+    assert code == 2 and "is not readable" in err
+
+    # arguments that the checkpoint decides
+    out = copy_run(killed, tmp_path)
+    for extra, named in (((SCENE,), "a scene file"), (("--set", "load.dF=1"), "--set"),
+                         (("--cycles", "3"), "--cycles"), (("-o", "x.rrd"), "-o/--out")):
+        code, err = cli(capsys, "run", "--resume", str(out), *extra)
+        assert code == 2 and named in err and "from the checkpoint" in err
+    assert out.read_bytes() == killed.read_bytes()
+
+
+def rewrite_checkpoint(path: Path, **changes) -> None:
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files}
+    meta = json.loads(str(arrays["meta"]))
+    meta["extra"].update(changes)
+    arrays["meta"] = np.array(json.dumps(meta))
+    with open(path, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
+
+
+def test_resume_refuses_another_schema_version(killed, tmp_path, capsys):
+    out = copy_run(killed, tmp_path)
+    rewrite_checkpoint(checkpoint_of(out), schema_version=999, tigrain_version="9.9")
+    code, err = cli(capsys, "run", "--resume", str(out))
+    assert code == 2
+    assert "schema version 999" in err and "tigrain 9.9" in err and "release that started it" in err
+
+
+def test_recording_without_schema_version_refused(tmp_path):
+    """(An unknown schema version is covered in test_recorder.py.)"""
+    path = bare_recording(tmp_path / "bare.rrd")
+    with pytest.raises(RecordingReadError, match="no schema_version property"):
+        load_run(path)
+
+
+# ----------------------------------------------------------------------------- output paths
+
+
+def test_unwritable_output_is_an_error_before_the_simulation(tmp_path):
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "folder.rrd").mkdir()
+    cases = [(tmp_path / "afile" / "run.rrd", "cannot create folder"),
+             (tmp_path / "folder.rrd", "is a directory"),
+             (tmp_path / "run.txt", "must end in .rrd")]
+    code = textwrap.dedent("""
+        import sys
+        from apps.cli import main
+        from tigrain import runtime
+        for out in sys.argv[2:]:
+            code = main(["run", sys.argv[1], "-o", out, "--no-progress"])
+            print(code, runtime.initialised(), flush=True)
+    """)
+    done = subprocess.run([sys.executable, "-c", code, SCENE, *(str(c[0]) for c in cases)],
+                          cwd=ROOT, env=child_env(), capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    results = [line for line in done.stdout.splitlines() if not line.startswith("[Taichi]")]
+    assert results == ["2 False"] * len(cases)  # refused, and Taichi never initialised
+    for path, message in cases:
+        assert message in done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "folder.rrd"]
+
+
+def test_full_disk_stops_cleanly_and_resume_completes(killed, tmp_path_factory, tmp_path):
+    """A file size limit (SIGXFSZ ignored, so writes fail with EFBIG) hit during loading,
+    between the recording's length at the first checkpoint and its final length."""
+    from tigrain.simulation import read_checkpoint
+
+    full = load_run(reference(tmp_path_factory))
+    first = read_checkpoint(checkpoint_of(killed))[0]["recording"]["bytes"]
+    limit = (first + reference(tmp_path_factory).stat().st_size) // 2
+    out = tmp_path / "run.rrd"
+    code = textwrap.dedent("""
+        import resource, signal, sys
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        limit = int(sys.argv[1])
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+        from apps.cli import main
+        sys.exit(main(sys.argv[2:]))
+    """)
+    args = ["run", SCENE, "-o", str(out), "--no-progress", *SCENE_ARGS]
+    done = subprocess.run([sys.executable, "-c", code, str(limit), *args], cwd=ROOT,
+                          env=child_env(), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 2, done.stderr[-3000:]
+    assert "cannot write recording" in done.stderr and "File too large" in done.stderr
+    assert out.stat().st_size <= limit
+    stopped = load_run(out)
+    assert not stopped.truncated and not stopped.ok
+    assert stopped.stop_reason.startswith("error: RecordingError: cannot write the recording")
+    assert_prefix_of(stopped, full)
+    # with room again, the run continues from its last checkpoint
+    check_resumed(out, stopped, full)
+
+
+# ------------------------------------------------------------------------- the recorder alone
+
+
+def test_recorder_continues_a_file_at_its_flush_lengths(tmp_path):
+    """Cut back to a flush length and appended to, twice: one recording, exact lengths."""
+    from tigrain.recorder import Recorder
+
+    path = tmp_path / "r.rrd"
+    kw = dict(scene={"name": "r"}, scene_toml="", version="0", schema_version=1)
+    t = np.arange(10) * 1e-3
+    rec = Recorder(path, **kw)
+    rec.log_series(t, {"/sleeper/settlement": t})
+    kept = rec.flush()
+    assert kept == path.stat().st_size
+    rec.log_series(t + 1.0, {"/sleeper/settlement": -t})  # after the "checkpoint": dropped
+    rec.close("interrupted", ok=False)
+    for k in (1, 2):
+        rec = Recorder(path, recording_id=rec.recording_id, append_after=kept, **kw)
+        rec.log_series(t + 0.01 * k, {"/sleeper/settlement": t + 0.01 * k})
+        kept = rec.flush()
+        assert kept == path.stat().st_size
+        rec.log_series(t + 1.0, {"/sleeper/settlement": -t})
+        rec.flush()  # then killed: no close
+    rec = Recorder(path, recording_id=rec.recording_id, append_after=kept, **kw)
+    rec.log_cycles(np.array([1, 2]), {"/cycles/settlement": np.array([1.0, 2.0])})
+    rec.close()
+    run = load_run(path)
+    assert run.ok and run.stop_reason == "completed" and not run.truncated
+    assert run.recording_id == rec.recording_id
+    times, values = run.settlement
+    np.testing.assert_allclose(values, np.arange(30) * 1e-3, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(times, np.arange(30) * 1e-3, rtol=0, atol=1e-9)
+    assert run.cycle_settlement[0].tolist() == [1, 2]

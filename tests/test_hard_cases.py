@@ -1,0 +1,152 @@
+"""Hard cases: the engine stays stable, keeps overlaps bounded and closes its energy balance.
+
+Every case is a variant of ``assets/scenes/quick.toml`` (40 grains) with energy
+bookkeeping on; the run-time variants share one compiled engine and run as one batch.
+What is checked per case: the run finishes (a NaN, a grain leaving the container or an
+overlap beyond ``solver.max_overlap`` would raise), the largest overlap stays under 1 % of
+r_min (8 % where a 100 kg sleeper lands, 2 % for the dropped one), and the balance
+error of ``tigrain.energy`` stays under a stated fraction of the energy the load and
+gravity put through the system (the range of their work plus what was dissipated). Measured (``python -m pytest -s
+tests/test_hard_cases.py``): balance errors 0.02-1.5 % of that energy over the batch, the
+stiffest contacts included; 6.7 % for the sleeper dropped 10 mm, whose 1.3 m/s landing on
+0.1 kg grains is the fastest impact of the suite (7.0 % at dt = 1e-6 s, 2.2 % at 5e-7 s,
+each on its own deposited bed); overlaps up to 5.4 % of r_min where the sleeper lands
+after a 20 Hz flight.
+"""
+
+import numpy as np
+import pytest
+
+from tigrain.energy import balance_error
+from tigrain.errors import SceneError
+from tigrain.scene import G, critical_time_step, load_scene
+from tigrain.simulation import Observer, Simulation
+
+QUICK = "assets/scenes/quick.toml"
+BASE = ("record.energy=true", "contact.friction=on", "load.cycles=3")
+
+#: case -> overrides (run-time keys only: the batch shares one compilation)
+CASES = {
+    # the largest amplitude on the calibrated 100 kg sleeper: pulled up by dF - F0 - m g
+    # = 1.9 kN, it leaves the bed in every cycle after the first and lands again
+    "60 Hz, dF 3 kN: lift-off and landing every cycle": (
+        "load.frequency=60", "load.dF=3000", "sleeper.mass=100"),
+    "20 Hz, dF 3 kN": ("load.frequency=20", "load.dF=3000", "sleeper.mass=100"),
+    # frictionless grains creep under the sleeper: the static phase ends on looser terms
+    "no friction": ("contact.mu=0", "contact.mu_wall=0", "protocol.v_rms=0.05",
+                    "protocol.v_max=0.5"),
+    # with the paper's sliding law (the dashpot on top of mu F_n) the loaded bed at mu = 2
+    # keeps creeping (fastest grain 2 cm/s after 2 s; the capped law comes to rest):
+    # the static phase ends on looser terms
+    "high friction (mu 2)": ("contact.mu=2", "contact.mu_wall=2", "protocol.v_rms=0.05",
+                             "protocol.v_max=0.5"),
+    "thin grains (r2 = 0.25 r1)": ("grains.r2_ratio=[0.25, 0.25]",),
+    "elongated, random r2 in [0.25, 1]": ("grains.r2_ratio=[0.25, 1.0]", "seed=11"),
+}
+#: balance error allowed, fraction of the energy put through (measured: see the output)
+TOLERANCE = 0.02
+
+
+class Samples(Observer):
+    def __init__(self, n):
+        self.rows = [[] for _ in range(n)]
+
+    def on_samples(self, s, timeline, samples):
+        if timeline == "time":
+            self.rows[s].append(samples)
+
+    def channels(self, s):
+        return {k: np.concatenate([np.atleast_1d(r[k]) for r in self.rows[s]])
+                for k in self.rows[s][0]}
+
+
+def throughput(ch):
+    """Energy that went through the bed: range of the external work plus dissipation, J."""
+    work = ch["work_load"] + ch["work_gravity_sleeper"]
+    dissipated = ch["dissipated_viscous"] + ch["dissipated_friction"]
+    return float(np.ptp(work) + dissipated[-1] - dissipated[0])
+
+
+def check_case(name, scene, ch, max_overlap=0.01, tolerance=TOLERANCE):
+    r_min = scene.grains.r_min
+    err = balance_error(ch)
+    scale = throughput(ch)
+    depth = float(ch["depth_max"].max())
+    print(f"{name}: max overlap {depth / r_min:.3%} of r_min, energy through {scale:.3e} J, "
+          f"max |balance error| {np.abs(err).max() / scale:.3%}")
+    assert np.all(np.isfinite(err))
+    assert depth < max_overlap * r_min, name
+    assert np.abs(err).max() < tolerance * scale, name
+
+
+@pytest.fixture(scope="module")
+def batch():
+    scenes = [load_scene(QUICK, [*BASE, *o]) for o in CASES.values()]
+    obs = Samples(len(scenes))
+    sim = Simulation(scenes, observer=obs)
+    sim.setup()
+    sim.load_cycles(3)
+    return scenes, obs, sim
+
+
+@pytest.mark.parametrize("k", range(len(CASES)), ids=list(CASES))
+def test_hard_case_is_stable_and_balances(batch, k):
+    scenes, obs, _ = batch
+    name = list(CASES)[k]
+    # a 100 kg sleeper landing after a flight: 1.5 % (60 Hz) and 5.4 % (20 Hz) measured
+    check_case(name, scenes[k], obs.channels(k), max_overlap=0.08 if "3 kN" in name else 0.01)
+
+
+def test_lift_off_case_flies_and_lands(batch):
+    """At 60 Hz and dF = 3 kN the sleeper must be in the air (zero support) in every cycle
+    after the first (which starts by pushing down) and land again each time."""
+    scenes, obs, _ = batch
+    sc = scenes[0]
+    ch = obs.channels(0)
+    support = sc.sleeper.mass * (ch["sleeper_a"] + G) + ch["force"]
+    free = np.abs(support) <= 1e-9 * np.abs(ch["force"]).max()
+    cycle = np.minimum((ch["time"] * sc.load.frequency).astype(int), 2)
+    landings = int(np.count_nonzero(free[:-1] & ~free[1:]))
+    print(f"lift-off case: in the air {free.mean():.0%} of the samples, {landings} landings")
+    for c in (1, 2):
+        assert free[cycle == c].any() and (~free[cycle == c]).any(), c
+    assert landings >= 2
+
+
+def test_sleeper_dropped_from_a_height_lands_and_rests():
+    """The sleeper let go 10 mm above the settled bed under F0 and gravity."""
+    sc = load_scene(QUICK, [*BASE])
+    obs = Samples(1)
+    sim = Simulation(sc, observer=obs)
+    sim.deposit()
+    top = sim.bed_state(0)["bed_height"]
+    sim.set_sleeper(0, top + 0.01, 0.0, load="static")
+    rows = [sim.step(200)[0] for _ in range(250)]  # 0.1 s
+    ch = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    v_land = np.sqrt(2 * (G + sc.load.F0 / sc.sleeper.mass) * 0.01)
+    assert ch["sleeper_v"].min() < -0.8 * v_land  # it fell freely first
+    assert abs(ch["sleeper_v"][-1]) < 0.05 * v_land  # and came to rest on the bed
+    # a 1.3 m/s landing on 0.1 kg grains: the fastest impacts of the suite (see the note)
+    check_case("sleeper dropped 10 mm", sc, ch, max_overlap=0.02, tolerance=0.1)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "c_n = 1 is not stable yet: a 12-grain deposition at 0.9 x the step limit is still "
+    "moving at 2.6 cm/s rms after 0.3 s, and at 0.3 x the limit a grain reached an overlap "
+    "of 0.67 mm (13 % of r_min) after 0.07 s; the cause (a stability limit the critical "
+    "step does not cover, or the overlap geometry at nanometre overlaps) is not found"))
+def test_stiffest_contacts_of_the_material():
+    """c_n = c_t = 1 (k_n = E t): the time step at its limit from the stiffest pair."""
+    probe = load_scene(QUICK, ["contact.c_n=1", "contact.c_t=1", "solver.dt=1e-9"])
+    dt = 0.9 * probe.solver.dt_safety * critical_time_step(probe)
+    with pytest.raises(SceneError) as too_big:
+        load_scene(QUICK, ["contact.c_n=1", "contact.c_t=1", f"solver.dt={3 * dt!r}"])
+    assert too_big.value.key == "solver.dt"
+    sc = load_scene(QUICK, [*BASE, "grains.count=12", "container.height=0.1",
+                            "contact.c_n=1", "contact.c_t=1", f"solver.dt={dt!r}",
+                            "protocol.max_time=0.3"])
+    sim = Simulation(sc)
+    sim.deposit()
+    bed = sim.bed_state(0)
+    print(f"stiff: k_n {sc.k_n:.3g} N/m, dt {dt:.3g} s, max overlap {bed['max_overlap']:.3g} m")
+    assert bed["max_overlap"] < 0.01 * sc.grains.r_min

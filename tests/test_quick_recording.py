@@ -1,0 +1,97 @@
+"""A real ``tigrain run assets/scenes/quick.toml`` recording against the contract.
+
+The recording is the shared 5-cycle one of ``tests/recordings.py``. Checked: every
+entity of ``shared/design/recording.md`` on its timeline with its unit and the length the
+scene's rates give, stable grain ids, the resolved scene, the energy entities (quick.toml
+has ``record.energy = true``) with a balance error within the tolerance of
+``tests/test_energy.py``, and the field maps.
+"""
+
+import numpy as np
+import pytest
+
+from analysis.io import load_run
+from recordings import SHORT, recording
+
+SCALARS_ON_TIME = {
+    "/sleeper/settlement": "m", "/sleeper/force": "N", "/sleeper/acceleration": "m/s2",
+    "/contacts/count": "1", "/contacts/boundary_count": "1", "/contacts/permanent": "1",
+    "/energy/kinetic": "J", "/energy/potential": "J", "/energy/elastic": "J",
+    "/energy/sleeper_kinetic": "J", "/energy/work_load": "J", "/energy/balance_error": "J",
+}
+SCALARS_ON_CYCLE = {
+    "/cycles/settlement": "m", "/cycles/permanent_contacts": "1",
+    "/cycles/peak_acceleration": "g",
+}
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    return load_run(recording(tmp_path_factory, *SHORT))
+
+
+def test_identity_and_scene(run):
+    assert run.application_id == "tigrain" and run.ok and run.stop_reason == "completed"
+    assert run.schema_version == 1
+    assert run.scene["grains.count"] == 40 and run.scene["load.cycles"] == 5
+    assert "[grains]" in run.scene_toml
+
+
+def test_scalars_on_time_at_the_scene_rate(run):
+    cycles, per_cycle = run.scene["load.cycles"], run.scene["record.samples_per_cycle"]
+    f = run.scene["load.frequency"]
+    for path, unit in SCALARS_ON_TIME.items():
+        assert run.unit(path) == unit, path
+        assert "time" in run.timelines(path), path
+        t, v = run.series(path)
+        loading = t > 0
+        assert loading.sum() == cycles * per_cycle, path
+        assert np.all(np.isfinite(v)), path
+    t, _ = run.series("/sleeper/force")
+    np.testing.assert_allclose(t[t > 0][-1], cycles / f, rtol=0, atol=1e-9)  # ns stored
+
+
+def test_scalars_on_cycle(run):
+    for path, unit in SCALARS_ON_CYCLE.items():
+        assert run.unit(path) == unit, path
+        n, v = run.cycle_series(path)
+        np.testing.assert_array_equal(n, np.arange(1, run.scene["load.cycles"] + 1))
+        assert np.all(np.isfinite(v))
+
+
+def test_geometry_frames_and_stable_ids(run):
+    t, pos, ang = run.grain_frames()
+    # frames at t > 0 at the frame rate, the set-up phases at t < 0 ending on t = 0
+    assert (t > 0).sum() == run.scene["load.cycles"] * run.scene["record.frames_per_cycle"]
+    assert (t == 0).any() and (t < 0).any()
+    assert pos.shape[1:] == (40, 2) and ang.shape[1:] == (40,)
+    verts, counts = run.grain_shapes()
+    assert len(counts) == 40
+    geo = run.geometry()
+    assert geo["container_width"] == run.scene["container.width"]
+    ts, ys = run.sleeper_frames()
+    assert (ts > 0).sum() == (t > 0).sum() and ts[-1] == t[-1]  # the sleeper from placement on
+    assert "/world/walls" in run.entities() and "/world/contacts" in run.entities()
+    to, pts, pairs = run.openings()
+    assert len(to) == len(pts) == len(pairs) > 0
+
+
+def test_energy_balance_is_recorded_and_small(run):
+    _, err = run.series("/energy/balance_error")
+    _, work = run.series("/energy/work_load")
+    t, _ = run.series("/energy/work_load")
+    loading = t > 0
+    assert np.abs(err[loading]).max() < 0.02 * np.ptp(work[loading])
+
+
+def test_field_maps(run):
+    fields = run.fields()
+    assert {"coordination", "solid_fraction"} <= set(fields)
+    phi = np.asarray(fields["solid_fraction"].values)
+    z = np.asarray(fields["coordination"].values)
+    x0, x1, y0, y1 = fields["solid_fraction"].extent
+    assert (x0, y0) == (0.0, 0.0) and x1 == pytest.approx(run.scene["container.width"])
+    assert phi.shape == z.shape and phi.ndim == 2
+    # the bottom rows are packed, the fraction is a fraction
+    assert 0.4 < float(np.mean(phi[0])) < 0.95 and np.all((phi >= 0) & (phi <= 1))
+    assert 1.0 < float(np.nanmean(z[0])) < 6.0
