@@ -98,7 +98,7 @@ def settled_cache_path(scene) -> Path:
     from tigrain.engine import Engine
     from tigrain.scene import scene_to_toml
 
-    key = scene_to_toml(scene) + repr(Engine.STATE_FIELDS)
+    key = scene_to_toml(scene) + repr((Engine.STATE_VERSION, Engine.STATE_FIELDS))
     digest = hashlib.sha1(key.encode()).hexdigest()[:12]
     return cache_dir() / f"settled-{scene.name}-{digest}.npz"
 
@@ -278,6 +278,10 @@ def main(args: argparse.Namespace) -> int:
 
     if args.steps < 1 or args.repeats < 1:
         raise UserError("--steps and --repeats must be >= 1")
+    import contextlib
+
+    with contextlib.redirect_stdout(sys.stderr):  # Taichi's banner: keep --json output clean
+        import taichi  # noqa: F401
     cases = args.case or list(CASES)
     workers = args.workers or [1, 2]
     # make sure the settled bed exists before workers race to create it

@@ -3,7 +3,9 @@
 Every variant starts from the same bed (deposited and statically loaded once at the
 scene's defaults, cached like ``tigrain bench``) and runs the same load cycles in its own
 process (one thread), so that wall times compare and f32 gets its own Taichi runtime.
-The reference is the smallest time step with the stiffest contacts tried, in f64. Errors:
+The reference is the smallest time step tried, in f64, at the scene's stiffness (a
+stiffer reference would mix the stiffness's own effect into every time-step error; the
+stiffness is a variant of its own). Errors:
 
 * settlement: RMS over the cycles of ``h(n) - h_ref(n)``, over the range of ``h_ref``;
 * B: ``|B - B_ref| / |B_ref|`` of the log-law fits over all cycles;
@@ -34,7 +36,7 @@ sys.path.insert(0, str(ROOT))
 
 #: name -> overrides on top of the scene; the first is the reference.
 VARIANTS = {
-    "reference (dt 2.5e-7, c_n 500)": ["solver.dt=2.5e-7", "contact.c_n=500", "contact.c_t=500"],
+    "reference (verlet dt 2.5e-7)": ["solver.dt=2.5e-7"],
     "verlet dt 5e-7": ["solver.dt=5e-7"],
     "verlet dt 1e-6": ["solver.dt=1e-6"],
     "verlet dt 2e-6 (default)": [],
@@ -44,6 +46,7 @@ VARIANTS = {
     "gear 5 dt 1e-6": ["solver.integrator=gear", "solver.gear_values=5", "solver.dt=1e-6"],
     "verlet f32 dt 2e-6": ["solver.precision=f32"],
     "c_n 2000 (softer)": ["contact.c_n=2000", "contact.c_t=2000"],
+    "c_n 500 (stiffer), dt 1e-6": ["contact.c_n=500", "contact.c_t=500", "solver.dt=1e-6"],
     "skin 0.1 r (rebuild often)": ["solver.skin=0.1"],
     "skin 0.6 r (rebuild rarely)": ["solver.skin=0.6"],
 }
@@ -87,6 +90,35 @@ def run_variant(scene_path, base, overrides, cycles, bed) -> dict:
     return out
 
 
+def plot(records, scene_name: str, cycles: int, path) -> None:
+    """Error against wall time, one panel a measure; the reference is records[0]."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ref = records[0]
+    markers = "osD^v<>ph*X"
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.5))
+    for ax, key, label in zip(axes, ("settlement_error", "B_error", "permanent_error"),
+                              ("settlement h(n), RMS / range", "B, relative",
+                               "permanent contacts z(n), RMS / mean")):
+        for k, rec in enumerate(records[1:]):
+            ax.scatter(rec["wall_s"], max(rec[key], 1e-4), color=f"C{k % 10}",
+                       marker=markers[k % len(markers)], label=rec["variant"])
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall time (s)")
+        ax.set_title(f"error of {label}", fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=6)
+    fig.suptitle(f"{scene_name}: {cycles} cycles from one bed, against {ref['variant']} "
+                 f"({ref['wall_s']:.0f} s)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    print(f"plot: {path}")
+
+
 def main(argv=None) -> int:
     from analysis.settlement import fit_log_law
     from apps.bench import settled_batch
@@ -99,7 +131,12 @@ def main(argv=None) -> int:
     ap.add_argument("--only", action="append", help="run only variants whose name has this")
     ap.add_argument("--json")
     ap.add_argument("--plot")
+    ap.add_argument("--from-json", help="only plot the records of an earlier --json")
     args = ap.parse_args(argv)
+    if args.from_json:
+        records = json.loads(Path(args.from_json).read_text())
+        plot(records, Path(args.scene).name, records[0]["cycles"], args.plot or "speed_error.png")
+        return 0
 
     base = [*args.overrides, "record.openings=false"]
     _, bed = settled_batch([load_scene(args.scene, base)])  # deposited once, cached
@@ -138,28 +175,7 @@ def main(argv=None) -> int:
     if args.json:
         Path(args.json).write_text(json.dumps(records, indent=1))
     if args.plot:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, axes = plt.subplots(1, 3, figsize=(14, 4.5))
-        for ax, key, label in zip(axes, ("settlement_error", "B_error", "permanent_error"),
-                                  ("settlement h(n), RMS / range", "B, relative",
-                                   "permanent contacts z(n), RMS / mean")):
-            for k, rec in enumerate(records[1:]):
-                ax.scatter(rec["wall_s"], rec[key], color=f"C{k % 10}", label=rec["variant"])
-            ax.set_xscale("log")
-            ax.set_yscale("symlog", linthresh=1e-3)
-            ax.set_xlabel("wall time (s)")
-            ax.set_title(f"error of {label}", fontsize=9)
-            ax.grid(alpha=0.3)
-        axes[0].legend(fontsize=6)
-        fig.suptitle(f"{Path(args.scene).name}: {args.cycles} cycles from one bed, against "
-                     f"{ref_name} ({ref['wall_s']:.0f} s)", fontsize=10)
-        fig.tight_layout()
-        fig.savefig(args.plot, dpi=110)
-        print(f"plot: {args.plot}")
+        plot(records, Path(args.scene).name, args.cycles, args.plot)
     return 0
 
 

@@ -72,6 +72,8 @@ CH = {name: k for k, name in enumerate(SAMPLE_CHANNELS)}
 ACC_CHANNELS = ("int_y", "int_permanent", "int_contacts", "peak_abs_a", "peak_a", "min_a",
                 "elapsed", "int_a_sin", "int_a_cos")
 AC = {name: k for k, name in enumerate(ACC_CHANNELS)}
+ACC_STRIDE = 16  # row length of Engine.acc (a multiple of a cache line)
+SCENE_PAD = 1024  # loop iterations a scene in the batch kernels (see Engine.advance)
 N_PARAMS = 25  # length of a scene's row of run-time parameters (Engine.P_*)
 
 
@@ -127,14 +129,37 @@ class Engine:
         self.grain_d5 = ti.Vector.field(3, f, shape=hd if L.gear_values >= 6 else (1, 1))
         self.grain_force = ti.Vector.field(3, f, shape=(S, N))  # fx, fy, torque
         self.grain_ref = ti.Vector.field(2, f, shape=(S, N))  # position at neighbour build
-        # -- sleeper (vertical coordinate in component 1 of a vec3) --------------------------
-        self.sleeper_q = ti.Vector.field(3, f, shape=S)
-        self.sleeper_v = ti.Vector.field(3, f, shape=S)
-        self.sleeper_a = ti.Vector.field(3, f, shape=S)
-        self.sleeper_d3 = ti.Vector.field(3, f, shape=S)
-        self.sleeper_d4 = ti.Vector.field(3, f, shape=S)
-        self.sleeper_d5 = ti.Vector.field(3, f, shape=S)
-        self.sleeper_force = ti.field(f, shape=S)  # contact force from grains, up, N
+        # -- per-scene scalars written every step: one padded struct a scene ---------------
+        # (scene-major arrays of them would put neighbouring scenes in one cache line,
+        # and the threads of a batch would fight over it every step)
+        # sleeper: vertical coordinate in component 1 of a vec3
+        self.sleeper_q = ti.Vector.field(3, f)
+        self.sleeper_v = ti.Vector.field(3, f)
+        self.sleeper_a = ti.Vector.field(3, f)
+        self.sleeper_d3 = ti.Vector.field(3, f)
+        self.sleeper_d4 = ti.Vector.field(3, f)
+        self.sleeper_d5 = ti.Vector.field(3, f)
+        self.sleeper_force = ti.field(f)  # contact force from grains, up, N
+        self.rebuild = ti.field(ti.i32)
+        self.rebuilds = ti.field(ti.i64)
+        self.time = ti.field(ti.f64)  # s (always f64: phase of the load)
+        self.steps = ti.field(ti.i64)
+        self.fail_step = ti.field(ti.i64)
+        self.fail_value = ti.field(f)
+        self.event_count = ti.field(ti.i32)
+        self.acc = ti.field(ti.f64)  # (S, ACC_STRIDE): ACC_CHANNELS, then padding
+        self.energy_acc = ti.field(ti.f64)  # (S, 4): load, sleeper gravity, visc, fric
+        self.fail = ti.field(ti.i32)  # (S, 3): code, grain, other
+        self._pad = ti.Vector.field(8, ti.f64)  # a cache line between two scenes' structs
+        scene = ti.root.dense(ti.i, S)
+        scene.place(self.time, self.steps, self.sleeper_q, self.sleeper_v, self.sleeper_a,
+                    self.sleeper_d3, self.sleeper_d4, self.sleeper_d5, self.sleeper_force,
+                    self.rebuild, self.rebuilds, self.fail_step, self.fail_value,
+                    self.event_count)
+        scene.dense(ti.j, ACC_STRIDE).place(self.acc)
+        scene.dense(ti.j, 4).place(self.energy_acc)
+        scene.dense(ti.j, 3).place(self.fail)
+        scene.place(self._pad)
         # -- contacts owned by grain i: slot k -------------------------------------------
         self.contact_other = ti.field(ti.i32, shape=(S, N, K))  # -1 empty
         self.contact_count = ti.field(ti.i32, shape=(S, N))
@@ -151,19 +176,9 @@ class Engine:
         self.nbr_count = ti.field(ti.i32, shape=(S, N))
         self.cell_count = ti.field(ti.i32, shape=(S, L.cells_x, L.cells_y))
         self.cell_item = ti.field(ti.i32, shape=(S, L.cells_x, L.cells_y, L.cell_capacity))
-        self.rebuild = ti.field(ti.i32, shape=S)
-        self.rebuilds = ti.field(ti.i64, shape=S)
-        # -- clock, status, measurements ---------------------------------------------------
-        self.time = ti.field(ti.f64, shape=S)  # s (always f64: phase of the load)
-        self.steps = ti.field(ti.i64, shape=S)
-        self.fail = ti.field(ti.i32, shape=(S, 3))  # code, grain, other
-        self.fail_step = ti.field(ti.i64, shape=S)
-        self.fail_value = ti.field(f, shape=S)
+        # -- measurements ------------------------------------------------------------------
         self.sample_buf = ti.field(ti.f64, shape=(S, L.sample_capacity, len(SAMPLE_CHANNELS)))
-        self.acc = ti.field(ti.f64, shape=(S, len(ACC_CHANNELS)))
-        self.energy_acc = ti.field(ti.f64, shape=(S, 4))  # load, sleeper gravity, visc, fric
         E = L.openings_capacity if L.openings else 1
-        self.event_count = ti.field(ti.i32, shape=S)
         self.event_time = ti.field(ti.f64, shape=(S, E))
         self.event_point = ti.Vector.field(2, f, shape=(S, E))
         self.event_pair = ti.Vector.field(2, ti.i32, shape=(S, E))
@@ -795,57 +810,66 @@ class Engine:
     # ==================================================================================
     # kernels (schedules)
     # ==================================================================================
+    @ti.func
+    def advance_scene(self, s, n_samples, n_steps):
+        """Advance scene s by ``n_samples`` samples of ``n_steps`` steps each."""
+        dt = self.param[s, Engine.P_DT]
+        for k in range(n_samples):
+            z = 0
+            zb = 0
+            zp = 0
+            depth = 0.0
+            for _ in range(n_steps):
+                if self.fail[s, 0] == 0:
+                    z, zb, zp, depth = self.one_step(s, dt)
+                    a_s = self.sleeper_a_y(s)
+                    self.acc[s, AC["int_y"]] += self.sleeper_q_y(s) * dt
+                    self.acc[s, AC["int_permanent"]] += zp * dt
+                    self.acc[s, AC["int_contacts"]] += z * dt
+                    self.acc[s, AC["peak_abs_a"]] = ti.max(self.acc[s, AC["peak_abs_a"]],
+                                                          ti.abs(a_s))
+                    self.acc[s, AC["peak_a"]] = ti.max(self.acc[s, AC["peak_a"]], a_s)
+                    self.acc[s, AC["min_a"]] = ti.min(self.acc[s, AC["min_a"]], a_s)
+                    self.acc[s, AC["elapsed"]] += dt
+                    wt = self.param[s, Engine.P_OMEGA] * self.time[s]
+                    self.acc[s, AC["int_a_sin"]] += a_s * ti.sin(wt) * dt
+                    self.acc[s, AC["int_a_cos"]] += a_s * ti.cos(wt) * dt
+            ke, vmax = self.kinetic(s)
+            self.sample_buf[s, k, CH["time"]] = self.time[s]
+            self.sample_buf[s, k, CH["sleeper_y"]] = self.sleeper_q_y(s)
+            self.sample_buf[s, k, CH["sleeper_v"]] = self.sleeper_v_y(s)
+            self.sample_buf[s, k, CH["sleeper_a"]] = self.sleeper_a_y(s)
+            self.sample_buf[s, k, CH["force"]] = self.load_force(s, self.time[s])
+            self.sample_buf[s, k, CH["contacts"]] = z
+            self.sample_buf[s, k, CH["boundary_contacts"]] = zb
+            self.sample_buf[s, k, CH["permanent"]] = zp
+            self.sample_buf[s, k, CH["kinetic"]] = ke
+            self.sample_buf[s, k, CH["v_max"]] = vmax
+            self.sample_buf[s, k, CH["depth_max"]] = depth
+            if ti.static(self.layout.energy):
+                for e in ti.static(range(4)):
+                    self.sample_buf[s, k, CH["work_load"] + e] = self.energy_acc[s, e]
+                self.sample_buf[s, k, CH["potential"]] = self.potential(s)
+                self.sample_buf[s, k, CH["elastic"]] = self.elastic(s)
+                v_s = self.sleeper_v_y(s)
+                self.sample_buf[s, k, CH["sleeper_kinetic"]] = (
+                    0.5 * self.param[s, Engine.P_SLEEPER_MASS] * v_s * v_s)
+
     @ti.kernel
     def advance(self, n_samples: ti.i32, steps_per_sample: ti.types.ndarray(dtype=ti.i32,
                                                                              ndim=1)):
         """Scene-serial schedule: each scene advances ``n_samples`` sample intervals.
 
-        One task a scene (block_dim 1): the CPU pool would otherwise run a short loop of
-        scenes on one thread.
+        One task a scene. The CPU backend runs a top-level loop of fewer than about 1024
+        iterations on one thread (``shared/design/platform.md``), so the loop runs over
+        ``SCENE_PAD`` iterations a scene in blocks of that size, the first of each
+        doing the scene's work: a batch then spreads over the thread pool.
         """
-        ti.loop_config(block_dim=1)
-        for s in range(self.layout.n_scenes):
-            dt = self.param[s, Engine.P_DT]
-            for k in range(n_samples):
-                z = 0
-                zb = 0
-                zp = 0
-                depth = 0.0
-                for _ in range(steps_per_sample[s]):
-                    if self.fail[s, 0] == 0:
-                        z, zb, zp, depth = self.one_step(s, dt)
-                        a_s = self.sleeper_a_y(s)
-                        self.acc[s, AC["int_y"]] += self.sleeper_q_y(s) * dt
-                        self.acc[s, AC["int_permanent"]] += zp * dt
-                        self.acc[s, AC["int_contacts"]] += z * dt
-                        self.acc[s, AC["peak_abs_a"]] = ti.max(self.acc[s, AC["peak_abs_a"]],
-                                                              ti.abs(a_s))
-                        self.acc[s, AC["peak_a"]] = ti.max(self.acc[s, AC["peak_a"]], a_s)
-                        self.acc[s, AC["min_a"]] = ti.min(self.acc[s, AC["min_a"]], a_s)
-                        self.acc[s, AC["elapsed"]] += dt
-                        wt = self.param[s, Engine.P_OMEGA] * self.time[s]
-                        self.acc[s, AC["int_a_sin"]] += a_s * ti.sin(wt) * dt
-                        self.acc[s, AC["int_a_cos"]] += a_s * ti.cos(wt) * dt
-                ke, vmax = self.kinetic(s)
-                self.sample_buf[s, k, CH["time"]] = self.time[s]
-                self.sample_buf[s, k, CH["sleeper_y"]] = self.sleeper_q_y(s)
-                self.sample_buf[s, k, CH["sleeper_v"]] = self.sleeper_v_y(s)
-                self.sample_buf[s, k, CH["sleeper_a"]] = self.sleeper_a_y(s)
-                self.sample_buf[s, k, CH["force"]] = self.load_force(s, self.time[s])
-                self.sample_buf[s, k, CH["contacts"]] = z
-                self.sample_buf[s, k, CH["boundary_contacts"]] = zb
-                self.sample_buf[s, k, CH["permanent"]] = zp
-                self.sample_buf[s, k, CH["kinetic"]] = ke
-                self.sample_buf[s, k, CH["v_max"]] = vmax
-                self.sample_buf[s, k, CH["depth_max"]] = depth
-                if ti.static(self.layout.energy):
-                    for e in ti.static(range(4)):
-                        self.sample_buf[s, k, CH["work_load"] + e] = self.energy_acc[s, e]
-                    self.sample_buf[s, k, CH["potential"]] = self.potential(s)
-                    self.sample_buf[s, k, CH["elastic"]] = self.elastic(s)
-                    v_s = self.sleeper_v_y(s)
-                    self.sample_buf[s, k, CH["sleeper_kinetic"]] = (
-                        0.5 * self.param[s, Engine.P_SLEEPER_MASS] * v_s * v_s)
+        ti.loop_config(block_dim=SCENE_PAD)
+        for t in range(self.layout.n_scenes * SCENE_PAD):
+            if t % SCENE_PAD == 0:
+                s = t // SCENE_PAD
+                self.advance_scene(s, n_samples, steps_per_sample[s])
 
     @ti.kernel
     def prepare(self):
@@ -864,6 +888,8 @@ class Engine:
     # ==================================================================================
     # host side
     # ==================================================================================
+    #: version of the state's layout (field shapes): part of cache keys
+    STATE_VERSION = 2
     #: fields that make up the state of a run (checkpoints)
     STATE_FIELDS = ("param", "grain_body", "grain_rot", "grain_mass", "grain_inertia",
                     "grain_radius", "grain_q", "grain_v", "grain_a", "grain_d3", "grain_d4",
