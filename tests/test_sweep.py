@@ -202,6 +202,8 @@ def test_a_finished_recording_must_hold_the_scene_asked_for(tmp_path, monkeypatc
     class Recording:
         ok, stop_reason, scene = True, "completed", recorded
 
+    # the static part decides (Run(..., static_only=True)); a finished run is then read whole
+    monkeypatch.setattr(analysis.io, "Run", lambda path, static_only=False: Recording())
     monkeypatch.setattr(analysis.io, "load_run", lambda path: Recording())
     assert check_recording(spec)[0] == "finished"
     Recording.scene = dict(recorded, **{"load.dF": 100.0})

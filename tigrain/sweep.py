@@ -381,10 +381,10 @@ def check_recording(spec: RunSpec):
     """
     if not spec.path.exists():
         return "new", None
-    from analysis.io import load_run
+    from analysis.io import Run, load_run
 
-    try:
-        run = load_run(spec.path)
+    try:  # the static part decides; only a finished run is read whole (for its readings)
+        run = Run(spec.path, static_only=True)
     except Exception as exc:  # noqa: BLE001 - any unreadable file is rerun
         return f"unreadable recording ({type(exc).__name__}: {exc})", None
     if not run.ok:
@@ -402,7 +402,10 @@ def check_recording(spec: RunSpec):
         more = f" and {len(differ) - 1} more" if len(differ) > 1 else ""
         return (f"made with other values ({k}: {run.scene.get(k)!r} recorded, "
                 f"{asked.get(k)!r} asked{more})"), None
-    return "finished", run
+    try:
+        return "finished", load_run(spec.path)
+    except Exception as exc:  # noqa: BLE001 - any unreadable file is rerun
+        return f"unreadable recording ({type(exc).__name__}: {exc})", None
 
 
 # ---------------------------------------------------------------------------------------------
