@@ -37,6 +37,7 @@ from .causality import GrangerResult, design_matrices
 from .fields import MapGrid, default_cell
 from .io import Field
 from .settlement import LawFit, TransitionFit, fit_log_law, fit_transition
+from .summary import cycle_series
 
 __all__ = [
     "CONFINEMENT_LABELS",
@@ -110,15 +111,6 @@ def run_label(run) -> str:
         parts.append(f"w {float(wf):g}")
     name = s.get("name") or os.path.splitext(os.path.basename(str(getattr(run, "path", ""))))[0]
     return f"{name} ({', '.join(parts)})" if parts else str(name)
-
-
-def cycle_series(run, path: str) -> tuple[np.ndarray, np.ndarray]:
-    """``run.cycle_series(path)``, or two empty arrays when the run has no such entity."""
-    try:
-        n, x = run.cycle_series(path)
-    except KeyError:
-        return np.zeros(0, dtype=np.int64), np.zeros(0)
-    return np.asarray(n), np.asarray(x, dtype=np.float64)
 
 
 def _time_series(run, path: str) -> tuple[np.ndarray, np.ndarray]:

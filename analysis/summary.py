@@ -22,7 +22,7 @@ from . import _validate as v
 from .causality import granger
 from .settlement import fit_log_law
 
-__all__ = ["RunLike", "SCENE_KEYS", "summarize_run", "default_lags"]
+__all__ = ["RunLike", "SCENE_KEYS", "cycle_series", "summarize_run", "default_lags"]
 
 #: Summary key -> resolved scene parameter copied into the summary (None when absent).
 SCENE_KEYS: dict[str, str] = {
@@ -45,6 +45,16 @@ class RunLike(Protocol):
     path: Any
 
     def cycle_series(self, name: str) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+def cycle_series(run, path: str) -> tuple[np.ndarray, np.ndarray]:
+    """``run.cycle_series(path)``, or two empty arrays when the run has no such entity (a
+    run stopped before its first cycle)."""
+    try:
+        n, x = run.cycle_series(path)
+    except KeyError:
+        return np.zeros(0, dtype=np.int64), np.zeros(0)
+    return np.asarray(n), np.asarray(x, dtype=np.float64)
 
 
 def default_lags(n_cycles: int) -> int:
@@ -111,9 +121,9 @@ def summarize_run(
     }
     out.update({key: scene.get(name) for key, name in SCENE_KEYS.items()})
 
-    n_h, h = (np.asarray(a) for a in run.cycle_series("/cycles/settlement"))
-    n_z, z = (np.asarray(a) for a in run.cycle_series("/cycles/permanent_contacts"))
-    _, acc = (np.asarray(a) for a in run.cycle_series("/cycles/peak_acceleration"))
+    n_h, h = cycle_series(run, "/cycles/settlement")
+    n_z, z = cycle_series(run, "/cycles/permanent_contacts")
+    _, acc = cycle_series(run, "/cycles/peak_acceleration")
     out["n_cycles"] = int(n_h.size)
 
     # Settlement law.

@@ -96,21 +96,6 @@ def expand_runs(items: list[str]) -> list[Path]:
     return list(unique.values())
 
 
-class _CycleSafe:
-    """A run whose missing per-cycle entities read as empty series (a run stopped early)."""
-
-    def __init__(self, run):
-        self._run = run
-        self.scene = run.scene
-        self.stop_reason = run.stop_reason
-        self.path = run.path
-
-    def cycle_series(self, name: str):
-        from analysis.figures import cycle_series
-
-        return cycle_series(self._run, name)
-
-
 def _load(path: Path):
     from analysis.io import RecordingReadError, load_run
 
@@ -142,7 +127,7 @@ def summarize(run, lags: int | None, n_min: float, alpha: float) -> tuple[dict[s
     from analysis.settlement import fit_log_law
     from analysis.summary import summarize_run
 
-    s = summarize_run(_CycleSafe(run), lags=lags, n_min=n_min, alpha=alpha)
+    s = summarize_run(run, lags=lags, n_min=n_min, alpha=alpha)
     s = {"name": run.scene.get("name") or run.path.stem, **s}
     if s["n_cycles"] == 0:
         s["law_error"] = s["granger_error"] = "no loading cycle recorded (/cycles/settlement missing or empty)"

@@ -426,24 +426,6 @@ SUMMARY_COLUMNS = (
 ROW_COLUMNS = ("run_id", "status", "error", "path", *SUMMARY_COLUMNS, "wall_time_s")
 
 
-class _SafeCycles:
-    """A run whose missing per-cycle entities read as empty series (a run with no cycle)."""
-
-    def __init__(self, run):
-        self._run = run
-        self.scene = run.scene
-        self.stop_reason = run.stop_reason
-        self.path = run.path
-
-    def cycle_series(self, name: str):
-        import numpy as np
-
-        try:
-            return self._run.cycle_series(name)
-        except KeyError:
-            return np.zeros(0, dtype=np.int64), np.zeros(0)
-
-
 def readings(run) -> dict[str, Any]:
     """The table readings of a recording read back: :data:`SUMMARY_COLUMNS` and ``wall_time_s``.
 
@@ -454,7 +436,7 @@ def readings(run) -> dict[str, Any]:
     from analysis.summary import summarize_run
 
     try:
-        summary = summarize_run(_SafeCycles(run))
+        summary = summarize_run(run)
     except Exception as exc:  # noqa: BLE001 - a row is kept whatever the readings do
         out["readings_error"] = f"readings failed: {type(exc).__name__}: {exc}"
     else:
