@@ -60,7 +60,7 @@ def cache_dir() -> Path:
 
 def settled_simulation(scene_path: str, overrides: list[str], n_scenes: int):
     """A Simulation of n_scenes copies of the bed after deposition and static load."""
-    from tigrain.scene import load_scene, scene_to_toml
+    from tigrain.scene import load_scene
 
     scene = load_scene(scene_path, overrides)
     sims, _ = settled_batch([scene] * n_scenes)
@@ -105,22 +105,17 @@ def settled_cache_path(scene) -> Path:
 
 def _replicate(sim, single_path: Path) -> None:
     """Fill every scene of a batch with the state of a one-scene checkpoint."""
-    import json as _json
-
     import numpy as np
 
-    with np.load(single_path) as data:
-        arrays = {k[6:]: data[k] for k in data.files if k.startswith("field_")}
-        meta = _json.loads(str(data["meta"]))
-        params = data["params"]
+    from tigrain.simulation import read_state
+
+    meta, arrays, params = read_state(single_path, 1)
     S = len(sim.states)
     shapes = {k: getattr(sim.engine, k).shape for k in arrays}
     sim.engine.restore_arrays({k: np.repeat(v, S, axis=0) if shapes[k][0] == S else v
                                for k, v in arrays.items()})
     sim.params = np.repeat(params, S, axis=0)
-    for st in sim.states:
-        for k, v in meta["host"][0].items():
-            setattr(st, k, v)
+    sim.restore_host(meta["host"] * S)
     sim._push_params()
 
 

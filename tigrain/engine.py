@@ -64,9 +64,6 @@ SAMPLE_CHANNELS = (
     "work_load", "work_gravity_sleeper", "dissipated_viscous", "dissipated_friction",
     "potential", "elastic", "sleeper_kinetic",
 )
-#: Channels that only an engine with ``Layout.energy`` fills (zero otherwise).
-ENERGY_CHANNELS = ("work_load", "work_gravity_sleeper", "dissipated_viscous",
-                   "dissipated_friction", "potential", "elastic", "sleeper_kinetic")
 CH = {name: k for k, name in enumerate(SAMPLE_CHANNELS)}
 #: Per-scene accumulators since the last reset (cycle integrals and peaks).
 ACC_CHANNELS = ("int_y", "int_permanent", "int_contacts", "peak_abs_a", "peak_a", "min_a",

@@ -357,25 +357,22 @@ class Simulation:
 
     def load_checkpoint(self, path) -> None:
         """Restore a state written by :meth:`save_checkpoint` for the same batch layout."""
-        import json
+        meta, fields, params = read_state(path, len(self.states))
+        try:  # the field shapes decide compatibility (the integrator may differ)
+            self.engine.restore_arrays(fields)
+        except (ValueError, KeyError) as exc:
+            raise SimulationError(f"checkpoint {path} does not fit this run: {exc} "
+                                  f"(written for {meta['compile_key']}, this run has "
+                                  f"{self.layout!r})") from None
+        self.params = params
+        self.restore_host(meta["host"])
+        self._push_params()
 
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
-            if len(meta["host"]) != len(self.states):
-                raise SimulationError(f"checkpoint {path} holds {len(meta['host'])} scenes, "
-                                      f"this run has {len(self.states)}")
-            try:  # the field shapes decide compatibility (the integrator may differ)
-                self.engine.restore_arrays({k[6:]: data[k] for k in data.files
-                                            if k.startswith("field_")})
-            except (ValueError, KeyError) as exc:
-                raise SimulationError(f"checkpoint {path} does not fit this run: {exc} "
-                                      f"(written for {meta['compile_key']}, this run has "
-                                      f"{self.layout!r})") from None
-            self.params = data["params"].copy()
-        for st, h in zip(self.states, meta["host"]):
+    def restore_host(self, host: list[dict]) -> None:
+        """Put each scene's host bookkeeping (:attr:`HOST_FIELDS`) back from a checkpoint."""
+        for st, h in zip(self.states, host):
             for k, v in h.items():
                 setattr(st, k, v)
-        self._push_params()
 
     def adopt_state(self, path) -> list[str]:
         """Continue the bed of a checkpoint written by a run with other settings (another
@@ -384,23 +381,15 @@ class Simulation:
         checkpoint's does not (the Gear derivatives of a Verlet state, say) restarts from
         zero, and every parameter comes from this run's scenes. Returns the fields not
         taken over. The checkpoint must hold as many scenes and grains."""
-        import json
-
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
-            if len(meta["host"]) != len(self.states):
-                raise SimulationError(f"checkpoint {path} holds {len(meta['host'])} scenes, "
-                                      f"this run has {len(self.states)}")
-            arrays = {k[6:]: data[k] for k in data.files if k.startswith("field_")}
-            sleeper_on = data["params"][:, Engine.P_SLEEPER_ON].copy()
+        meta, arrays, params = read_state(path, len(self.states))
+        sleeper_on = params[:, Engine.P_SLEEPER_ON]
         arrays.pop("param", None)
         if arrays["grain_q"].shape[1] != self.layout.n_grains:
             raise SimulationError(f"checkpoint {path} holds {arrays['grain_q'].shape[1]} "
                                   f"grains, this run has {self.layout.n_grains}")
         kept = self.engine.restore_arrays(arrays, partial=True)
-        for s, (st, h) in enumerate(zip(self.states, meta["host"])):
-            for k, v in h.items():
-                setattr(st, k, v)
+        self.restore_host(meta["host"])
+        for s in range(len(self.states)):
             self._write_params(s, sleeper_on=int(sleeper_on[s] > 0 and self.layout.sleeper))
         self._push_params()
         return kept
@@ -715,6 +704,22 @@ class Simulation:
             "max_overlap": float(depth.max()) if depth.size else 0.0,
             "mean_overlap": float(depth.mean()) if depth.size else 0.0,
         }
+
+
+def read_state(path, n_scenes: int | None = None
+               ) -> tuple[dict, dict[str, np.ndarray], np.ndarray]:
+    """``(meta, engine fields, parameters)`` of a file written by
+    :meth:`Simulation.save_checkpoint`; with ``n_scenes``, it must hold that many scenes."""
+    import json
+
+    with np.load(path, allow_pickle=False) as data:
+        meta = json.loads(str(data["meta"]))
+        fields = {k[6:]: data[k] for k in data.files if k.startswith("field_")}
+        params = data["params"].copy()
+    if n_scenes is not None and len(meta["host"]) != n_scenes:
+        raise SimulationError(f"checkpoint {path} holds {len(meta['host'])} scenes, "
+                              f"this run has {n_scenes}")
+    return meta, fields, params
 
 
 def read_checkpoint(path) -> tuple[dict, dict[str, np.ndarray]]:
