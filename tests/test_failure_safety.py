@@ -310,12 +310,15 @@ def test_unwritable_output_is_an_error_before_the_simulation(tmp_path):
 
 def test_full_disk_stops_cleanly_and_resume_completes(killed, tmp_path_factory, tmp_path):
     """A file size limit (SIGXFSZ ignored, so writes fail with EFBIG) hit during loading,
-    between the recording's length at the first checkpoint and its final length."""
+    halfway through the cycle after a checkpoint: the file is cut back to a flush boundary
+    after that checkpoint, with room to say why the run stopped."""
     from tigrain.simulation import read_checkpoint
 
     full = load_run(reference(tmp_path_factory))
-    first = read_checkpoint(checkpoint_of(killed))[0]["recording"]["bytes"]
-    limit = (first + reference(tmp_path_factory).stat().st_size) // 2
+    meta = read_checkpoint(checkpoint_of(killed))[0]
+    first, done_cycles = meta["recording"]["bytes"], meta["cycles_done"]
+    per_cycle = (reference(tmp_path_factory).stat().st_size - first) / (CYCLES - done_cycles)
+    limit = first + int(per_cycle / 2) if done_cycles < CYCLES else first
     out = tmp_path / "run.rrd"
     code = textwrap.dedent("""
         import resource, signal, sys
@@ -340,6 +343,57 @@ def test_full_disk_stops_cleanly_and_resume_completes(killed, tmp_path_factory, 
 
 
 # ------------------------------------------------------------------------- the recorder alone
+
+
+def test_recorder_cuts_back_unpinned_flushes_to_say_why_it_stopped(tmp_path):
+    """A file size limit a few bytes after a flush: no room there for the stop reason, so
+    the recorder cuts the file back to the flush before and says why there; it never cuts
+    below a pinned flush."""
+    code = textwrap.dedent("""
+        import json, pathlib, resource, signal, sys
+        import numpy as np
+        from tigrain.errors import RecordingError
+        from tigrain.recorder import Recorder
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        path, limit, pin = pathlib.Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+        rec = Recorder(path, scene={"name": "r"}, scene_toml="", version="0", schema_version=1)
+        if limit:
+            resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+        sizes = []
+        try:
+            for k in range(6):
+                t = k + np.arange(2000) * 1e-4
+                rec.log_series(t, {"/sleeper/settlement": t})
+                sizes.append(rec.flush(pin=(k == pin)))
+            rec.close()
+        except RecordingError as exc:
+            print(str(exc), file=sys.stderr)
+        print(json.dumps(sizes))
+    """)
+
+    def record(name: str, limit: int, pin: int = -1) -> tuple[list[int], str]:
+        done = subprocess.run([sys.executable, "-c", code, str(tmp_path / name), str(limit), str(pin)],
+                              cwd=ROOT, env=child_env(), capture_output=True, text=True, timeout=120)
+        assert done.returncode == 0, done.stderr[-3000:]
+        return json.loads(done.stdout.splitlines()[-1]), done.stderr
+
+    sizes, _ = record("free.rrd", 0)
+    assert min(np.diff(sizes)) > 10_000  # each flush holds far more than the stop reason
+    # 100 bytes of room after the fourth flush: the reason goes after the third
+    kept, said = record("cut.rrd", sizes[3] + 100)
+    assert len(kept) == 4 and "says why it stopped" in said and "up to t = 2.1999 s" in said
+    run = load_run(tmp_path / "cut.rrd")
+    assert not run.ok and not run.truncated
+    assert run.stop_reason == "error: RecordingError: cannot write the recording (File too large)"
+    times, values = run.settlement
+    np.testing.assert_array_equal(values, np.concatenate([k + np.arange(2000) * 1e-4 for k in range(3)]))
+    # the same limit with the fourth flush pinned (a checkpoint refers to it): nothing of it
+    # is given up, so there is no room to say why
+    kept, said = record("pinned.rrd", sizes[3] + 100, pin=3)
+    assert len(kept) == 4 and "no room was left to write why it stopped" in said
+    run = load_run(tmp_path / "pinned.rrd")
+    assert run.stop_reason is None and not run.truncated
+    assert len(run.settlement[0]) == 4 * 2000
 
 
 def test_recorder_continues_a_file_at_its_flush_lengths(tmp_path):

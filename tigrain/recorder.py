@@ -30,6 +30,7 @@ import time as _time
 import urllib.parse
 import uuid
 import warnings
+from collections import deque
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from types import MappingProxyType, TracebackType
@@ -560,6 +561,9 @@ class Recorder:
             os.ftruncate(self._fd, int(append_after))
             self._size = int(append_after)
         os.lseek(self._fd, 0, os.SEEK_END)
+        # (length, last logged time) at the flushes since the last pinned one, oldest first:
+        # where a file that cannot be written further may be cut back to say why it stopped.
+        self._boundaries: deque[tuple[int, float | None]] = deque([(self._size, None)], maxlen=256)
         self._streams: list[rr.RecordingStream] = [self._file]
         self._viewer: rr.RecordingStream | None = None
         if spawn or connect:
@@ -588,7 +592,7 @@ class Recorder:
         self._log_static(PATH_WORLD, rr.Transform3D(scale=[1.0, -1.0, 1.0]))
         self._last_flush = _time.monotonic()
         try:
-            self.flush()
+            self.flush(pin=True)
         except RecordingError:
             if append_after is None:
                 self.path.unlink(missing_ok=True)  # nothing of the run is in it yet
@@ -758,7 +762,7 @@ class Recorder:
             shape.with_component_from_data("counts", pa.array(nv, pa.int64()))
             shape.with_component_from_data("capacity", pa.array([verts.shape[1]], pa.int64()))
             self._log_static(PATH_SHAPE, shape)
-            self.flush()  # once per run: a file cut off later still has the geometry
+            self.flush(pin=True)  # once per run: a file cut off later still has the geometry
 
     # ---------------------------------------------------------------- frames
 
@@ -1036,12 +1040,13 @@ class Recorder:
 
     # ---------------------------------------------------------------- lifetime
 
-    def flush(self) -> int:
+    def flush(self, pin: bool = False) -> int:
         """Write everything logged so far to the file (blocking); start a flush of the viewer stream.
 
         Returns the file's length in bytes after the flush: it ends there at a message boundary,
         so its first that many bytes are a readable recording of everything logged so far.
-        Raises :class:`RecordingError` (after cutting the file back to the previous flush and
+        ``pin=True`` promises that the file keeps those bytes (a checkpoint refers to them).
+        Raises :class:`RecordingError` (after cutting the file back to a flush boundary and
         closing the recorder) when the file cannot be written.
         """
         with self._lock:
@@ -1052,6 +1057,10 @@ class Recorder:
             except (OSError, RuntimeError) as exc:
                 self._write_failed(exc)
             self._flushed_t = self._latest_t
+            if pin:
+                self._boundaries.clear()
+            if not self._boundaries or self._boundaries[-1][0] != self._size:
+                self._boundaries.append((self._size, self._flushed_t))
             if self._viewer is not None:
                 try:
                     self._viewer.flush(timeout_sec=0.0)
@@ -1095,12 +1104,20 @@ class Recorder:
         if self._fd is not None:
             os.close(self._fd)
             self._fd = None
-        kept = self._size
+        # Say why the run stopped: at the last flush when there is room for it, else after an
+        # earlier one (the newest unpinned data give way to the reason, pinned bytes never do).
         said = False
+        reason = f"error: RecordingError: cannot write the recording ({cause})"
+        t = getattr(self, "_flushed_t", None)
         try:
-            os.truncate(self.path, kept)  # drop a message cut off by the failed write
-            if kept >= RRD_HEADER_BYTES:
-                said = self._append_reason(f"error: RecordingError: cannot write the recording ({cause})")
+            os.truncate(self.path, self._size)  # drop a message cut off by the failed write
+            while self._size >= RRD_HEADER_BYTES and not said:
+                said = self._append_reason(reason)
+                if said or len(self._boundaries) < 2:
+                    break
+                self._boundaries.pop()
+                self._size, t = self._boundaries[-1]
+                os.truncate(self.path, self._size)
         except OSError:
             pass
         if self._viewer is not None:
@@ -1108,8 +1125,7 @@ class Recorder:
                 self._viewer.disconnect()
             except Exception:
                 pass
-        t = getattr(self, "_flushed_t", None)
-        where = f"up to t = {t:.6g} s" if t is not None else "up to its last flush"
+        where = f"up to t = {t:.6g} s" if t is not None else "up to an earlier flush"
         raise RecordingError(
             f"cannot write recording '{self.path}': {cause} (a full disk or a file size limit?); the run "
             f"stopped; the recording keeps what was written {where}"

@@ -536,7 +536,7 @@ def _run(scene: Scene, out: str | Path | None, *, cycles: int | None, progress: 
 
     def save_checkpoint(c: int) -> None:
         rec_obs.flush_series()
-        n_bytes = recorder.flush()
+        n_bytes = recorder.flush(pin=True)  # the checkpoint refers to these bytes
         n, cols = collector.cycles.peek()
         meta = {
             "kind": CHECKPOINT_KIND, "format": CHECKPOINT_FORMAT,
