@@ -25,7 +25,7 @@ from conftest import TWO_GRAINS, rectangle
 from tigrain.energy import balance_error
 from tigrain.scene import G, load_scene
 from tigrain.shapes import centred, ellipse_hexagon
-from tigrain.simulation import Observer, Simulation
+from tigrain.simulation import SampleLog, Simulation
 
 ENERGY = (*TWO_GRAINS, "record.energy=true", "solver.integrator=verlet",
           "contact.sliding=paper")
@@ -96,23 +96,14 @@ def test_spinning_corner_impact_with_friction_balances():
     assert np.abs(err).max() < 0.015 * dissipated
 
 
-class _Samples(Observer):
-    def __init__(self):
-        self.rows = []
-
-    def on_samples(self, s, timeline, samples):
-        if timeline == "time":
-            self.rows.append(samples)
-
-
 def test_loaded_bed_balance_closes():
     """quick.toml, 3 cycles: |balance error| under 2 % of the range of the load's work."""
     sc = load_scene("assets/scenes/quick.toml", ["load.cycles=3", "record.energy=true"])
-    obs = _Samples()
+    obs = SampleLog()
     sim = Simulation(sc, observer=obs)
     sim.setup()
     sim.load_cycles(3)
-    ch = {k: np.concatenate([np.atleast_1d(r[k]) for r in obs.rows]) for k in obs.rows[0]}
+    ch = obs.channels()
     err = balance_error(ch)
     scale = np.ptp(ch["work_load"])
     dissipated = ch["dissipated_viscous"][-1] + ch["dissipated_friction"][-1]

@@ -230,6 +230,31 @@ def test_vertex_on_vertex(turn):
             assert abs(oracle_area(P, Q)) <= 1e-12 * s * s
 
 
+@pytest.mark.parametrize("turn", [0.0, 0.3, 2.0])
+def test_tips_crossing_by_picometres(turn):
+    """Two diamonds (half-diagonal 5 mm) tip to tip, overlapping by delta down to 1e-12 m:
+    the overlap is a rhombus of diagonals delta (area delta^2 / 2, segment delta, depth
+    delta / 2), and the same for a tip pressed delta into the floor (a triangle: area
+    delta^2, segment 2 delta). Overlaps this small are what contacts as stiff as the
+    grain material (c_n = 1) carry. A shoelace about P's centroid has a rounding error
+    of ~ s^2 eps = 1e-21 m2, which made such a contact's depth micrometres."""
+    s = R5
+    P = rotated(np.array([[0.0, -s], [s, 0.0], [0.0, s], [-s, 0.0]]), turn)
+    for delta in (1e-12, 1e-10, 1e-8, 1e-6):
+        Q = P + rotated([2 * s - delta, 0.0], turn)
+        area, n, o, seg, depth = pp(P, Q)
+        assert area == pytest.approx(delta**2 / 2, rel=1e-5)
+        assert seg == pytest.approx(delta, rel=1e-5)
+        assert depth == pytest.approx(delta / 2, rel=1e-5)
+        np.testing.assert_allclose(n, rotated([1.0, 0.0], turn), atol=1e-5)
+        wall_n = rotated([0.0, -1.0], turn)  # the floor below P's lowest tip
+        area, o, g, seg, depth = gh.polygon_halfplane(P[None], wall_n[None],
+                                                      np.array([s - delta]))[0][[0, 1, 5, 3, 4]]
+        assert area == pytest.approx(delta**2, rel=1e-5)
+        assert seg == pytest.approx(2 * delta, rel=1e-5)
+        assert depth == pytest.approx(delta / 2, rel=1e-5)
+
+
 def test_vertex_exactly_on_an_edge():
     """A vertex of Q touching P's top face: no contact; pushed in by d: a triangle."""
     a = 4e-3

@@ -17,10 +17,10 @@ after a 20 Hz flight.
 import numpy as np
 import pytest
 
-from tigrain.energy import balance_error
+from tigrain.energy import balance_error, energy_through
 from tigrain.errors import SceneError
 from tigrain.scene import G, critical_time_step, load_scene
-from tigrain.simulation import Observer, Simulation
+from tigrain.simulation import SampleLog, Simulation
 
 QUICK = "assets/scenes/quick.toml"
 BASE = ("record.energy=true", "contact.friction=on", "load.cycles=3")
@@ -47,30 +47,10 @@ CASES = {
 TOLERANCE = 0.02
 
 
-class Samples(Observer):
-    def __init__(self, n):
-        self.rows = [[] for _ in range(n)]
-
-    def on_samples(self, s, timeline, samples):
-        if timeline == "time":
-            self.rows[s].append(samples)
-
-    def channels(self, s):
-        return {k: np.concatenate([np.atleast_1d(r[k]) for r in self.rows[s]])
-                for k in self.rows[s][0]}
-
-
-def throughput(ch):
-    """Energy that went through the bed: range of the external work plus dissipation, J."""
-    work = ch["work_load"] + ch["work_gravity_sleeper"]
-    dissipated = ch["dissipated_viscous"] + ch["dissipated_friction"]
-    return float(np.ptp(work) + dissipated[-1] - dissipated[0])
-
-
 def check_case(name, scene, ch, max_overlap=0.01, tolerance=TOLERANCE):
     r_min = scene.grains.r_min
     err = balance_error(ch)
-    scale = throughput(ch)
+    scale = energy_through(ch)
     depth = float(ch["depth_max"].max())
     print(f"{name}: max overlap {depth / r_min:.3%} of r_min, energy through {scale:.3e} J, "
           f"max |balance error| {np.abs(err).max() / scale:.3%}")
@@ -82,7 +62,7 @@ def check_case(name, scene, ch, max_overlap=0.01, tolerance=TOLERANCE):
 @pytest.fixture(scope="module")
 def batch():
     scenes = [load_scene(QUICK, [*BASE, *o]) for o in CASES.values()]
-    obs = Samples(len(scenes))
+    obs = SampleLog(len(scenes))
     sim = Simulation(scenes, observer=obs)
     sim.setup()
     sim.load_cycles(3)
@@ -116,7 +96,7 @@ def test_lift_off_case_flies_and_lands(batch):
 def test_sleeper_dropped_from_a_height_lands_and_rests():
     """The sleeper let go 10 mm above the settled bed under F0 and gravity."""
     sc = load_scene(QUICK, [*BASE])
-    obs = Samples(1)
+    obs = SampleLog(1)
     sim = Simulation(sc, observer=obs)
     sim.deposit()
     top = sim.bed_state(0)["bed_height"]
@@ -130,23 +110,25 @@ def test_sleeper_dropped_from_a_height_lands_and_rests():
     check_case("sleeper dropped 10 mm", sc, ch, max_overlap=0.02, tolerance=0.1)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "c_n = 1 is not stable yet: a 12-grain deposition at 0.9 x the step limit is still "
-    "moving at 2.6 cm/s rms after 0.3 s, and at 0.3 x the limit a grain reached an overlap "
-    "of 0.67 mm (13 % of r_min) after 0.07 s; the cause (a stability limit the critical "
-    "step does not cover, or the overlap geometry at nanometre overlaps) is not found"))
 def test_stiffest_contacts_of_the_material():
-    """c_n = c_t = 1 (k_n = E t): the time step at its limit from the stiffest pair."""
+    """c_n = c_t = 1 (k_n = E t): the time step at its limit from the stiffest pair; the
+    40-grain bed deposited, loaded and cycled three times. Overlaps here are ~1e-11 m: the
+    overlap geometry must resolve them (``test_geometry.test_tips_crossing_by_picometres``;
+    before its shoelace sums were taken about the overlap itself, a vertex-on-vertex
+    contact blew up within 0.07 s of deposition at 0.3 x the limit)."""
     probe = load_scene(QUICK, ["contact.c_n=1", "contact.c_t=1", "solver.dt=1e-9"])
     dt = 0.9 * probe.solver.dt_safety * critical_time_step(probe)
     with pytest.raises(SceneError) as too_big:
         load_scene(QUICK, ["contact.c_n=1", "contact.c_t=1", f"solver.dt={3 * dt!r}"])
     assert too_big.value.key == "solver.dt"
-    sc = load_scene(QUICK, [*BASE, "grains.count=12", "container.height=0.1",
-                            "contact.c_n=1", "contact.c_t=1", f"solver.dt={dt!r}",
-                            "protocol.max_time=0.3"])
-    sim = Simulation(sc)
-    sim.deposit()
+    sc = load_scene(QUICK, [*BASE, "contact.c_n=1", "contact.c_t=1", f"solver.dt={dt!r}"])
+    obs = SampleLog(1)
+    sim = Simulation(sc, observer=obs)
+    sim.setup()
     bed = sim.bed_state(0)
-    print(f"stiff: k_n {sc.k_n:.3g} N/m, dt {dt:.3g} s, max overlap {bed['max_overlap']:.3g} m")
-    assert bed["max_overlap"] < 0.01 * sc.grains.r_min
+    sim.load_cycles(3)
+    print(f"stiff: k_n {sc.k_n:.3g} N/m, dt {dt:.3g} s, deposited in "
+          f"{sim.states[0].deposition['time']:.3g} s, max overlap {bed['max_overlap']:.3g} m")
+    assert bed["max_overlap"] < 1e-3 * sc.grains.r_min
+    # few steps per contact at this dt (about 3.5 over a collision): 2.3 % measured
+    check_case("c_n = c_t = 1", sc, obs.channels(0), tolerance=0.05)

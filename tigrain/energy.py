@@ -62,3 +62,12 @@ def balance_error(ch: Mapping[str, np.ndarray], reference: Mapping[str, float] |
         e0 = float(mechanical_energy(reference))
         w0 = float(net_work(reference))
     return (e - e0) - (w - w0)
+
+
+def energy_through(ch: Mapping[str, np.ndarray]) -> float:
+    """Energy the load and gravity put through the system over ``ch``, J: the range of
+    their work plus what was dissipated (the scale a balance error is judged against)."""
+    work = np.asarray(ch["work_load"], dtype=float) + np.asarray(ch["work_gravity_sleeper"], dtype=float)
+    dissipated = (np.asarray(ch["dissipated_viscous"], dtype=float)
+                  + np.asarray(ch["dissipated_friction"], dtype=float))
+    return float(np.ptp(work) + dissipated[-1] - dissipated[0])

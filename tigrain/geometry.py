@@ -146,6 +146,26 @@ def _crossings(P: ti.template(), T0: ti.template(), T1: ti.template()):
 
 
 @ti.func
+def _shoelace(pa, pb, o, found, area2, csum):
+    """Add the outline piece pa->pb to the shoelace sums of an overlap polygon.
+
+    The sums are taken about ``o``, the start of the first piece (set here when ``found``
+    is False): the rounding error of a cross product is then relative to the overlap's
+    own size, not to the grain's. About the grain's centroid it is ~ r^2 eps (1e-21 m2
+    for 5 mm grains), which divided by a contact segment of nanometres (stiff contacts,
+    vertex on vertex) gave overlaps of micrometres and forces of 1e5 N.
+    Returns the updated ``(o, found, area2, csum)``.
+    """
+    origin = o
+    if not found:
+        origin = pa
+    a = pa - origin
+    b = pb - origin
+    c = cross2(a, b)
+    return origin, True, area2 + c, csum + (a + b) * c
+
+
+@ti.func
 def overlap_polygon_polygon(P: ti.template(), Q: ti.template(), cq):
     """Overlap of convex polygons P and Q (both CCW, coordinates relative to P's centroid).
 
@@ -159,8 +179,11 @@ def overlap_polygon_polygon(P: ti.template(), Q: ti.template(), cq):
     nqv = ti.static(Q.n)
     T0 = ti.Vector.zero(float, npv)
     T1 = ti.Vector.zero(float, npv)
+    # shoelace sums about the start ``o`` of the first piece found (see _shoelace)
     area2 = 0.0  # twice the area
-    csum = vec2(0.0)  # sum of (a + b) cross(a, b): 6 area x centroid
+    csum = vec2(0.0)  # sum of (a + b) cross(a, b) about o: 6 area x (centroid - o)
+    o = vec2(0.0)
+    found = False
     for k in ti.static(range(npv)):
         a = vec2(P[k, 0], P[k, 1])
         b = vec2(P[(k + 1) % npv, 0], P[(k + 1) % npv, 1])
@@ -168,21 +191,15 @@ def overlap_polygon_polygon(P: ti.template(), Q: ti.template(), cq):
         T0[k] = t0
         T1[k] = t1
         if t1 > t0:
-            pa = a + t0 * (b - a)
-            pb = a + t1 * (b - a)
-            c = cross2(pa, pb)
-            area2 += c
-            csum += (pa + pb) * c
+            o, found, area2, csum = _shoelace(a + t0 * (b - a), a + t1 * (b - a), o, found,
+                                              area2, csum)
     for m in ti.static(range(nqv)):
         a = vec2(Q[m, 0], Q[m, 1])
         b = vec2(Q[(m + 1) % nqv, 0], Q[(m + 1) % nqv, 1])
         t0, t1 = clip_segment_polygon(a, b, P, True)
         if t1 > t0:
-            pa = a + t0 * (b - a)
-            pb = a + t1 * (b - a)
-            c = cross2(pa, pb)
-            area2 += c
-            csum += (pa + pb) * c
+            o, found, area2, csum = _shoelace(a + t0 * (b - a), a + t1 * (b - a), o, found,
+                                              area2, csum)
     area = 0.5 * area2
     normal = vec2(0.0)
     point = vec2(0.0)
@@ -190,7 +207,7 @@ def overlap_polygon_polygon(P: ti.template(), Q: ti.template(), cq):
     segment = 0.0
     depth = 0.0
     if area > 0.0:
-        centroid = csum / (3.0 * area2)
+        centroid = o + csum / (3.0 * area2)
         n_pts, s, mid, entry, exit_ = _crossings(P, T0, T1)
         segment = s.norm()
         if n_pts >= 2 and segment > 0.0:
@@ -224,6 +241,8 @@ def overlap_polygon_halfplane(P: ti.template(), wall_n, wall_c):
     T1 = ti.Vector.zero(float, npv)
     area2 = 0.0
     csum = vec2(0.0)
+    o = vec2(0.0)
+    found = False
     for k in ti.static(range(npv)):
         a = vec2(P[k, 0], P[k, 1])
         b = vec2(P[(k + 1) % npv, 0], P[(k + 1) % npv, 1])
@@ -231,24 +250,20 @@ def overlap_polygon_halfplane(P: ti.template(), wall_n, wall_c):
         T0[k] = t0
         T1[k] = t1
         if t1 > t0:
-            pa = a + t0 * (b - a)
-            pb = a + t1 * (b - a)
-            c = cross2(pa, pb)
-            area2 += c
-            csum += (pa + pb) * c
+            o, found, area2, csum = _shoelace(a + t0 * (b - a), a + t1 * (b - a), o, found,
+                                              area2, csum)
     area = 0.0
     point = vec2(0.0)
     centroid = vec2(0.0)
     segment = 0.0
     depth = 0.0
-    if area2 > 0.0:
+    if found:
         n_pts, chord, mid, entry, exit_ = _crossings(P, T0, T1)
         if n_pts == 2:
-            c = cross2(exit_, entry)  # the chord along the wall closes the outline
-            area2 += c
-            csum += (exit_ + entry) * c
+            # the chord along the wall closes the outline
+            o, found, area2, csum = _shoelace(exit_, entry, o, found, area2, csum)
             area = 0.5 * area2
-            centroid = csum / (3.0 * area2)
+            centroid = o + csum / (3.0 * area2)
             segment = (exit_ - entry).norm()
             point = 0.5 * (entry + exit_)
             if segment > 0.0:
@@ -256,7 +271,7 @@ def overlap_polygon_halfplane(P: ti.template(), wall_n, wall_c):
         else:
             # the whole grain is inside the wall: flag it with a huge depth
             area = 0.5 * area2
-            centroid = csum / (3.0 * area2)
+            centroid = o + csum / (3.0 * area2)
             point = centroid
             depth = 1.0e30
     return area, point, centroid, segment, depth

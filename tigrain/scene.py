@@ -152,7 +152,11 @@ class Solver:
                                    check=in_range(4, 128))
     max_overlap: float = _f(0.1, doc="overlap / r_min that stops the run as unstable",
                             check=positive)
-    dt_safety: float = _f(0.5, doc="fraction of the critical step allowed",
+    # The critical step is one contact's; a grain with several contacts vibrates faster. At
+    # 0.45 x critical the energy balance of a loaded quick.toml bed failed by 87 % of the
+    # energy put through (c_n = 1000; 22 % at c_n = 1); at 0.225 x it closed to 0.07 %
+    # (0.03 %): benchmarks/stability.py, docs/model.md.
+    dt_safety: float = _f(0.25, doc="fraction of the critical step allowed",
                           check=fraction_open)
 
 

@@ -67,6 +67,25 @@ class Observer:
     def on_progress(self, done: float, total: float, info: dict) -> None: ...
 
 
+class SampleLog(Observer):
+    """Keeps every scene's samples on one timeline (``"time"``: loading) in memory."""
+
+    def __init__(self, n_scenes: int = 1, timeline: str = "time"):
+        self.timeline = timeline
+        self.rows: list[list[dict[str, np.ndarray]]] = [[] for _ in range(n_scenes)]
+
+    def on_samples(self, s: int, timeline: str, samples: dict[str, np.ndarray]) -> None:
+        if timeline == self.timeline:
+            self.rows[s].append(samples)
+
+    def channels(self, s: int = 0) -> dict[str, np.ndarray]:
+        """Scene ``s``'s samples so far, one array per channel."""
+        if not self.rows[s]:
+            raise ValueError(f"scene {s} has no samples on '{self.timeline}' yet")
+        return {k: np.concatenate([np.atleast_1d(r[k]) for r in self.rows[s]])
+                for k in self.rows[s][0]}
+
+
 @dataclass
 class SceneState:
     """Host-side bookkeeping of one scene of the batch."""
