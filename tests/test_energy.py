@@ -97,7 +97,8 @@ def test_spinning_corner_impact_with_friction_balances():
 
 
 def test_loaded_bed_balance_closes():
-    """quick.toml, 3 cycles: |balance error| under 2 % of the range of the load's work."""
+    """quick.toml, 3 cycles: |balance error| under 1 % of the range of the load's work (0.13 %
+    measured, with the normal work opening contacts leave booked as contact_residual)."""
     sc = load_scene("assets/scenes/quick.toml", ["load.cycles=3", "record.energy=true"])
     obs = SampleLog()
     sim = Simulation(sc, observer=obs)
@@ -110,4 +111,4 @@ def test_loaded_bed_balance_closes():
     print(f"quick.toml: load work range {scale:.4e} J, dissipated {dissipated:.4e} J, "
           f"max |balance error| {np.abs(err).max():.3e} J = {np.abs(err).max() / scale:.2%}")
     assert dissipated > 0.1 * scale
-    assert np.abs(err).max() < 0.02 * scale
+    assert np.abs(err).max() < 0.01 * scale

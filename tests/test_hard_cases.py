@@ -7,11 +7,12 @@ overlap beyond ``solver.max_overlap`` would raise), the largest overlap stays un
 r_min (8 % where a 100 kg sleeper lands, 2 % for the dropped one), and the balance
 error of ``tigrain.energy`` stays under a stated fraction of the energy the load and
 gravity put through the system (the range of their work plus what was dissipated). Measured (``python -m pytest -s
-tests/test_hard_cases.py``): balance errors 0.02-1.5 % of that energy over the batch, the
-stiffest contacts included; 6.7 % for the sleeper dropped 10 mm, whose 1.3 m/s landing on
-0.1 kg grains is the fastest impact of the suite (7.0 % at dt = 1e-6 s, 2.2 % at 5e-7 s,
-each on its own deposited bed); overlaps up to 5.4 % of r_min where the sleeper lands
-after a 20 Hz flight.
+tests/test_hard_cases.py``): balance errors 0.001-0.04 % of that energy over the batch and
+for the stiffest contacts, 0.25 % for the sleeper dropped 10 mm (the fastest impact of the
+suite: 1.3 m/s on 0.1 kg grains), 1.5 % for mu = 2 (a bed that keeps creeping); overlaps
+up to 3 % of r_min where the sleeper lands after a 20 Hz flight. (Before the normal work
+left by opening contacts was booked as ``contact_residual``, the dropped sleeper's error
+was 6.7 %: the residual is the contact law's, not the integrator's.)
 """
 
 import numpy as np
@@ -107,7 +108,7 @@ def test_sleeper_dropped_from_a_height_lands_and_rests():
     assert ch["sleeper_v"].min() < -0.8 * v_land  # it fell freely first
     assert abs(ch["sleeper_v"][-1]) < 0.05 * v_land  # and came to rest on the bed
     # a 1.3 m/s landing on 0.1 kg grains: the fastest impacts of the suite (see the note)
-    check_case("sleeper dropped 10 mm", sc, ch, max_overlap=0.02, tolerance=0.1)
+    check_case("sleeper dropped 10 mm", sc, ch, max_overlap=0.02, tolerance=0.01)
 
 
 def test_stiffest_contacts_of_the_material():
@@ -130,5 +131,4 @@ def test_stiffest_contacts_of_the_material():
     print(f"stiff: k_n {sc.k_n:.3g} N/m, dt {dt:.3g} s, deposited in "
           f"{sim.states[0].deposition['time']:.3g} s, max overlap {bed['max_overlap']:.3g} m")
     assert bed["max_overlap"] < 1e-3 * sc.grains.r_min
-    # few steps per contact at this dt (about 3.5 over a collision): 2.3 % measured
-    check_case("c_n = c_t = 1", sc, obs.channels(0), tolerance=0.05)
+    check_case("c_n = c_t = 1", sc, obs.channels(0), tolerance=0.005)

@@ -13,12 +13,17 @@ With ``record.energy = true`` the engine samples, per scene (J):
   sleeper), ``work_gravity_sleeper``, ``dissipated_viscous`` (the dashpots, including
   the normal spring's power while the force is clamped at zero, and the rocking
   moment) and ``dissipated_friction`` (Coulomb sliding, the spring force times the
-  plastic slip, and the tangential spring energy an opening contact takes away).
+  plastic slip, and the tangential spring energy an opening contact takes away) and
+  ``contact_residual``: the work a contact's normal spring still holds when it opens.
+  For a potential force that is ~0; the paper's force (``k_n u_n`` with ``u_n`` the
+  overlap area over the contact segment, applied at the segment's middle) is not the
+  gradient of one, so a long-lived contact of a turning grain ends with a residual of
+  either sign: the law's own non-conservative work, not a numerical error.
 
 The balance ``d(kinetic + sleeper_kinetic + potential + elastic) = d(work_load +
-work_gravity_sleeper - dissipated_viscous - dissipated_friction)`` holds up to the
-integrator's error and what a contact's normal spring still holds when it opens (the
-law's geometric error). :func:`balance_error` is the difference, from the first sample.
+work_gravity_sleeper - dissipated_viscous - dissipated_friction - contact_residual)``
+holds up to the integrator's error; :func:`balance_error` is the difference, from the
+first sample.
 """
 
 from __future__ import annotations
@@ -31,7 +36,8 @@ import numpy as np
 STORED = ("kinetic", "sleeper_kinetic", "potential", "elastic")
 #: Cumulative exchanges with the outside (+) and losses (-), J.
 EXCHANGED = (("work_load", 1.0), ("work_gravity_sleeper", 1.0),
-             ("dissipated_viscous", -1.0), ("dissipated_friction", -1.0))
+             ("dissipated_viscous", -1.0), ("dissipated_friction", -1.0),
+             ("contact_residual", -1.0))
 #: Every channel the balance reads.
 CHANNELS = STORED + tuple(k for k, _ in EXCHANGED)
 

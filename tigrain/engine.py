@@ -62,9 +62,13 @@ SAMPLE_CHANNELS = (
     "time", "sleeper_y", "sleeper_v", "sleeper_a", "force", "contacts", "boundary_contacts",
     "permanent", "kinetic", "v_max", "depth_max",
     "work_load", "work_gravity_sleeper", "dissipated_viscous", "dissipated_friction",
-    "potential", "elastic", "sleeper_kinetic",
+    "contact_residual", "potential", "elastic", "sleeper_kinetic",
 )
 CH = {name: k for k, name in enumerate(SAMPLE_CHANNELS)}
+#: Cumulative energy exchanges, in ``Engine.energy_acc``'s column order (the sample
+#: channels of the same names follow each other in this order).
+ENERGY_ACC = ("work_load", "work_gravity_sleeper", "dissipated_viscous",
+              "dissipated_friction", "contact_residual")
 #: Per-scene accumulators since the last reset (cycle integrals and peaks).
 ACC_CHANNELS = ("int_y", "int_permanent", "int_contacts", "peak_abs_a", "peak_a", "min_a",
                 "elapsed", "int_a_sin", "int_a_cos")
@@ -145,7 +149,7 @@ class Engine:
         self.fail_value = ti.field(f)
         self.event_count = ti.field(ti.i32)
         self.acc = ti.field(ti.f64)  # (S, ACC_STRIDE): ACC_CHANNELS, then padding
-        self.energy_acc = ti.field(ti.f64)  # (S, 4): load, sleeper gravity, visc, fric
+        self.energy_acc = ti.field(ti.f64)  # (S, len(ENERGY_ACC))
         self.fail = ti.field(ti.i32)  # (S, 3): code, grain, other
         self._pad = ti.Vector.field(8, ti.f64)  # a cache line between two scenes' structs
         scene = ti.root.dense(ti.i, S)
@@ -154,7 +158,7 @@ class Engine:
                     self.rebuild, self.rebuilds, self.fail_step, self.fail_value,
                     self.event_count)
         scene.dense(ti.j, ACC_STRIDE).place(self.acc)
-        scene.dense(ti.j, 4).place(self.energy_acc)
+        scene.dense(ti.j, len(ENERGY_ACC)).place(self.energy_acc)
         scene.dense(ti.j, 3).place(self.fail)
         scene.place(self._pad)
         # -- contacts owned by grain i: slot k -------------------------------------------
@@ -436,7 +440,8 @@ class Engine:
         """Detect and resolve every contact owned by grain i; keep history; log openings.
 
         Returns (contacts with grains, contacts with boundaries, permanent, deepest
-        penetration, dissipated viscous, dissipated friction).
+        penetration, dissipated viscous, dissipated friction, normal work left by the
+        contacts that opened).
         """
         N = ti.static(self.layout.n_grains)
         K = ti.static(self.layout.contacts_per_grain)
@@ -566,14 +571,18 @@ class Engine:
         self.contact_count[s, i] = nk
         for k in range(nk, n_old):
             self.contact_other[s, i, k] = -1
-        if ti.static(self.layout.energy and self.layout.friction):
-            # an opened contact takes its tangential spring energy with it (what is left
-            # of its normal spring's work is the geometric error of the law: it stays in
-            # the balance error)
-            kt = self.param[s, Engine.P_KT]
+        e_res = 0.0
+        if ti.static(self.layout.energy):
+            # An opened contact takes its tangential spring energy with it (friction), and
+            # what its normal spring still holds of the work done on it: ~0 for a
+            # potential force, but u_n = area / segment at the segment's middle is not
+            # one, so a long-lived contact of a turning grain ends with a residual (the
+            # law's own non-conservative work: contact_residual, not an error).
             for k in range(n_old):
                 if old_used[k] == 0:
-                    e_fric += 0.5 * kt * old_ut[k] * old_ut[k]
+                    e_res += old_work[k, 0]
+                    if ti.static(self.layout.friction):
+                        e_fric += 0.5 * self.param[s, Engine.P_KT] * old_ut[k] * old_ut[k]
         # ---- openings: old contacts not found again ---------------------------------------
         if ti.static(self.layout.openings):
             for k in range(n_old if self.param[s, Engine.P_EVENTS_ON] > 0.0 else 0):
@@ -586,7 +595,7 @@ class Engine:
                         self.event_count[s] = e + 1
                     else:
                         self.set_fail(s, FAIL_EVENTS, i, old_j[k], 0.0)
-        return z, zb, zp, depth_max, e_visc, e_fric
+        return z, zb, zp, depth_max, e_visc, e_fric, e_res
 
     # -- integration of all bodies ---------------------------------------------------------
     @ti.func
@@ -735,10 +744,11 @@ class Engine:
         depth_max = 0.0
         e_visc = 0.0
         e_fric = 0.0
+        e_res = 0.0
         t_new = t + dt
         deepest = -1
         for i in range(self.layout.n_grains):
-            zi, zbi, zpi, dmi, evi, efi = self.grain_contacts(s, i, dt, t_new)
+            zi, zbi, zpi, dmi, evi, efi, eri = self.grain_contacts(s, i, dt, t_new)
             z += zi
             zb += zbi
             zp += zpi
@@ -747,6 +757,7 @@ class Engine:
                 deepest = i
             e_visc += evi
             e_fric += efi
+            e_res += eri
         load = self.load_force(s, t_new)
         v_s_before = self.sleeper_v_y(s)
         self.correct(s, dt, load)
@@ -761,6 +772,7 @@ class Engine:
             self.energy_acc[s, 1] += ms * self.param[s, Engine.P_GY] * v_s * dt
             self.energy_acc[s, 2] += e_visc
             self.energy_acc[s, 3] += e_fric
+            self.energy_acc[s, 4] += e_res
         return z, zb, zp, depth_max
 
     @ti.func
@@ -844,7 +856,7 @@ class Engine:
             self.sample_buf[s, k, CH["v_max"]] = vmax
             self.sample_buf[s, k, CH["depth_max"]] = depth
             if ti.static(self.layout.energy):
-                for e in ti.static(range(4)):
+                for e in ti.static(range(len(ENERGY_ACC))):
                     self.sample_buf[s, k, CH["work_load"] + e] = self.energy_acc[s, e]
                 self.sample_buf[s, k, CH["potential"]] = self.potential(s)
                 self.sample_buf[s, k, CH["elastic"]] = self.elastic(s)
@@ -886,7 +898,7 @@ class Engine:
     # host side
     # ==================================================================================
     #: version of the state's layout (field shapes): part of cache keys
-    STATE_VERSION = 2
+    STATE_VERSION = 3
     #: fields that make up the state of a run (checkpoints)
     STATE_FIELDS = ("param", "grain_body", "grain_rot", "grain_mass", "grain_inertia",
                     "grain_radius", "grain_q", "grain_v", "grain_a", "grain_d3", "grain_d4",

@@ -146,6 +146,18 @@ def _crossings(P: ti.template(), T0: ti.template(), T1: ti.template()):
 
 
 @ti.func
+def _segment_distance2(c, a, b):
+    """Squared distance from point c to the segment a-b."""
+    d = b - a
+    dd = d.dot(d)
+    t = 0.0
+    if dd > 0.0:
+        t = ti.min(ti.max((c - a).dot(d) / dd, 0.0), 1.0)
+    e = a + t * d - c
+    return e.dot(e)
+
+
+@ti.func
 def _shoelace(pa, pb, o, found, area2, csum):
     """Add the outline piece pa->pb to the shoelace sums of an overlap polygon.
 
@@ -184,22 +196,32 @@ def overlap_polygon_polygon(P: ti.template(), Q: ti.template(), cq):
     csum = vec2(0.0)  # sum of (a + b) cross(a, b) about o: 6 area x (centroid - o)
     o = vec2(0.0)
     found = False
+    # an edge that misses the other polygon's circumcircle has no piece inside it
+    rp2 = 0.0
+    for k in ti.static(range(npv)):
+        rp2 = ti.max(rp2, P[k, 0] * P[k, 0] + P[k, 1] * P[k, 1])
+    rq2 = 0.0
+    for m in ti.static(range(nqv)):
+        rq2 = ti.max(rq2, (Q[m, 0] - cq[0]) ** 2 + (Q[m, 1] - cq[1]) ** 2)
     for k in ti.static(range(npv)):
         a = vec2(P[k, 0], P[k, 1])
         b = vec2(P[(k + 1) % npv, 0], P[(k + 1) % npv, 1])
-        t0, t1 = clip_segment_polygon(a, b, Q, False)
-        T0[k] = t0
-        T1[k] = t1
-        if t1 > t0:
-            o, found, area2, csum = _shoelace(a + t0 * (b - a), a + t1 * (b - a), o, found,
-                                              area2, csum)
+        T1[k] = -1.0
+        if _segment_distance2(cq, a, b) <= rq2 * (1.0 + 1e-9):
+            t0, t1 = clip_segment_polygon(a, b, Q, False)
+            T0[k] = t0
+            T1[k] = t1
+            if t1 > t0:
+                o, found, area2, csum = _shoelace(a + t0 * (b - a), a + t1 * (b - a), o,
+                                                  found, area2, csum)
     for m in ti.static(range(nqv)):
         a = vec2(Q[m, 0], Q[m, 1])
         b = vec2(Q[(m + 1) % nqv, 0], Q[(m + 1) % nqv, 1])
-        t0, t1 = clip_segment_polygon(a, b, P, True)
-        if t1 > t0:
-            o, found, area2, csum = _shoelace(a + t0 * (b - a), a + t1 * (b - a), o, found,
-                                              area2, csum)
+        if _segment_distance2(vec2(0.0), a, b) <= rp2 * (1.0 + 1e-9):
+            t0, t1 = clip_segment_polygon(a, b, P, True)
+            if t1 > t0:
+                o, found, area2, csum = _shoelace(a + t0 * (b - a), a + t1 * (b - a), o,
+                                                  found, area2, csum)
     area = 0.5 * area2
     normal = vec2(0.0)
     point = vec2(0.0)

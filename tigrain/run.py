@@ -60,6 +60,7 @@ ENERGY_SERIES = {
     "work_gravity_sleeper": ("/energy/work_gravity_sleeper", "J"),
     "dissipated_viscous": ("/energy/dissipated_viscous", "J"),
     "dissipated_friction": ("/energy/dissipated_friction", "J"),
+    "contact_residual": ("/energy/contact_residual", "J"),
 }
 #: Cycle value -> (entity path, unit) on the ``cycle`` timeline.
 CYCLE_SERIES = {
