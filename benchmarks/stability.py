@@ -59,6 +59,7 @@ def run_case(c: float, fraction: float, cycles: int = 3) -> dict:
         energy_through_J=through,
         balance_error_J=float(np.abs(err).max()),
         balance_error=float(np.abs(err).max() / through),
+        contact_residual=float(ch["contact_residual"][-1] / through),
         max_overlap_of_r_min=float(ch["depth_max"].max() / sc.grains.r_min),
         settlement_mm=float(1e3 * (ch["sleeper_y"][0] - ch["sleeper_y"][-1])),
     )
@@ -75,18 +76,19 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     rows = []
     print("| c_n | dt / critical | dt (s) | max balance error / energy through | "
-          "energy through (J) | max overlap / r_min | wall (s) |")
-    print("|---|---|---|---|---|---|---|")
+          "contact residual / energy through | energy through (J) | max overlap / r_min | "
+          "wall (s) |")
+    print("|---|---|---|---|---|---|---|---|")
     for c in args.stiffness:
         for f in args.fractions:
             r = run_case(c, f, args.cycles)
             rows.append(r)
             if "error" in r:
-                print(f"| {c:g} | {f:g} | {r['dt']:.3g} | stopped: {r['error']} | | | "
+                print(f"| {c:g} | {f:g} | {r['dt']:.3g} | stopped: {r['error']} | | | | "
                       f"{r['wall_s']:.0f} |", flush=True)
             else:
                 print(f"| {c:g} | {f:g} | {r['dt']:.3g} | {r['balance_error']:.2%} | "
-                      f"{r['energy_through_J']:.3g} | {r['max_overlap_of_r_min']:.3%} | "
+                      f"{r['contact_residual']:+.2%} | {r['energy_through_J']:.3g} | {r['max_overlap_of_r_min']:.3%} | "
                       f"{r['wall_s']:.0f} |", flush=True)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1))

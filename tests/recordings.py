@@ -23,8 +23,12 @@ SCENE = "assets/scenes/quick.toml"
 SHORT = ("short", ())
 
 #: 8 cycles at one of the paper's Table 1 cases (20 Hz, dF = 0.5 kN), fully confined.
-PAPER_CASE = ("paper_case", ("--cycles", "8", "--set", "load.frequency=20", "--set", "load.dF=500",
-                             "--set", "load.F0=600", "--set", "sleeper.width_fraction=1.0"))
+#: Seed 8: with the scene's seed 7 this 40-grain bed under 600 N keeps creeping (6.3 mm/s
+#: rms after 2 s of static load, the paper's sliding law; seeds 8 and 9 settle in 0.12 and
+#: 0.09 s), and these recordings are for the analysis tests, not for the static phase.
+PAPER_CASE = ("paper_case", ("--cycles", "8", "--set", "seed=8", "--set", "load.frequency=20",
+                             "--set", "load.dF=500", "--set", "load.F0=600",
+                             "--set", "sleeper.width_fraction=1.0"))
 
 _cache: dict[tuple[str, tuple[str, ...]], Path] = {}
 

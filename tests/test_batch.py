@@ -155,12 +155,12 @@ def test_mirror_image_grains_mirror():
     assert abs(snap.pos[0, 0] - (c - 12e-3)) > 5e-4 and abs(snap.angle[0] - 0.3) > 0.1
 
 
-@pytest.mark.xfail(strict=True, reason="open: at the first tip-to-tip contact of mirrored "
-                   "grains the mirror symmetry breaks by 2e-9 m / 1.3e-6 rad and the contact "
-                   "carries a tangential force (0.22 N) it should not; the four-crossing "
-                   "frame is now symmetric in exact arithmetic, the source is still unknown")
 def test_mirror_image_grains_colliding_mirror():
-    """The same pair thrown at each other: they meet on the mirror line, tip to tip."""
+    """The same pair thrown at each other: they meet on the mirror line, tip to tip.
+
+    (Mirror-exact since the overlap's shoelace sums are taken about the overlap's own first
+    point: about P's centroid their rounding broke the symmetry at the first tip-to-tip
+    contact by 2e-9 m and gave the contact a tangential force of 0.22 N.)"""
     sim, c = mirrored_pair(vel=(0.3, -0.1), omega=2.0, x_offset=8e-3)
     for _ in range(20):
         sim.step(500)

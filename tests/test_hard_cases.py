@@ -132,3 +132,29 @@ def test_stiffest_contacts_of_the_material():
           f"{sim.states[0].deposition['time']:.3g} s, max overlap {bed['max_overlap']:.3g} m")
     assert bed["max_overlap"] < 1e-3 * sc.grains.r_min
     check_case("c_n = c_t = 1", sc, obs.channels(0), tolerance=0.005)
+
+
+def test_grain_caught_at_the_sleeper_edge_tips_over_and_balances():
+    """A thin grain (r2 = 0.6 r1) standing on its tip with its top vertex under the
+    sleeper's corner, a round one under the middle: the cyclic load tips the caught grain
+    over (vertex on vertex, then a vertex sliding off a corner) and the sleeper follows."""
+    from tigrain.shapes import centred, ellipse_hexagon
+
+    sc = load_scene(QUICK, ["grains.count=2", *BASE])
+    round_, tip = (centred(ellipse_hexagon(5e-3, r2, a))[0]
+                   for r2, a in ((5e-3, 0.0), (3e-3, np.pi / 2)))
+    log = SampleLog(1)
+    sim = Simulation(sc, shapes=[np.stack([round_, tip])], observer=log)
+    edge = sc.container.width * sc.sleeper.width_fraction
+    sim.set_state(0, pos=np.array([[0.3 * edge, -round_[:, 1].min() + 1e-7],
+                                   [edge, -tip[:, 1].min() + 1e-7]]))
+    sim.set_sleeper(0, np.ptp(tip[:, 1]) + 1e-6, 0.0, load="static")
+    for _ in range(100):
+        sim.step(200)
+    sim.load_cycles(3)
+    ch = log.channels(0)
+    angle = sim.snapshot(0).angle[1]
+    settlement = ch["sleeper_y"][0] - ch["sleeper_y"][-1]
+    print(f"caught grain: turned {angle:.3f} rad, sleeper settled {settlement * 1e6:.1f} um")
+    assert abs(angle) > 0.02 and settlement > 5e-6
+    check_case("grain at the sleeper edge", sc, ch, tolerance=0.005)
