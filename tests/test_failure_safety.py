@@ -346,42 +346,41 @@ def test_full_disk_stops_cleanly_and_resume_completes(killed, tmp_path_factory, 
 
 
 def test_recorder_cuts_back_unpinned_flushes_to_say_why_it_stopped(tmp_path):
-    """A file size limit a few bytes after a flush: no room there for the stop reason, so
-    the recorder cuts the file back to the flush before and says why there; it never cuts
-    below a pinned flush."""
+    """A file size limit 100 bytes after the fourth flush: no room there for the stop
+    reason, so the recorder cuts the file back to the flush before and says why there; it
+    never cuts below a pinned flush."""
     code = textwrap.dedent("""
-        import json, pathlib, resource, signal, sys
+        import pathlib, resource, signal, sys
         import numpy as np
         from tigrain.errors import RecordingError
         from tigrain.recorder import Recorder
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-        path, limit, pin = pathlib.Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+        path, pin = pathlib.Path(sys.argv[1]), int(sys.argv[2])
         rec = Recorder(path, scene={"name": "r"}, scene_toml="", version="0", schema_version=1)
-        if limit:
-            resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
         sizes = []
         try:
             for k in range(6):
                 t = k + np.arange(2000) * 1e-4
                 rec.log_series(t, {"/sleeper/settlement": t})
                 sizes.append(rec.flush(pin=(k == pin)))
+                if k == 3:  # from here on the file may grow by 100 bytes only
+                    resource.setrlimit(resource.RLIMIT_FSIZE, (sizes[-1] + 100,) * 2)
             rec.close()
         except RecordingError as exc:
             print(str(exc), file=sys.stderr)
-        print(json.dumps(sizes))
+        print(min(b - a for a, b in zip(sizes, sizes[1:])), len(sizes))
     """)
 
-    def record(name: str, limit: int, pin: int = -1) -> tuple[list[int], str]:
-        done = subprocess.run([sys.executable, "-c", code, str(tmp_path / name), str(limit), str(pin)],
+    def record(name: str, pin: int = -1) -> tuple[int, int, str]:
+        done = subprocess.run([sys.executable, "-c", code, str(tmp_path / name), str(pin)],
                               cwd=ROOT, env=child_env(), capture_output=True, text=True, timeout=120)
         assert done.returncode == 0, done.stderr[-3000:]
-        return json.loads(done.stdout.splitlines()[-1]), done.stderr
+        smallest, n = (int(v) for v in done.stdout.split()[-2:])
+        return smallest, n, done.stderr
 
-    sizes, _ = record("free.rrd", 0)
-    assert min(np.diff(sizes)) > 10_000  # each flush holds far more than the stop reason
-    # 100 bytes of room after the fourth flush: the reason goes after the third
-    kept, said = record("cut.rrd", sizes[3] + 100)
-    assert len(kept) == 4 and "says why it stopped" in said and "up to t = 2.1999 s" in said
+    smallest, n, said = record("cut.rrd")
+    assert smallest > 10_000  # each flush holds far more than the stop reason
+    assert n == 4 and "says why it stopped" in said and "up to t = 2.1999 s" in said
     run = load_run(tmp_path / "cut.rrd")
     assert not run.ok and not run.truncated
     assert run.stop_reason == "error: RecordingError: cannot write the recording (File too large)"
@@ -389,8 +388,8 @@ def test_recorder_cuts_back_unpinned_flushes_to_say_why_it_stopped(tmp_path):
     np.testing.assert_array_equal(values, np.concatenate([k + np.arange(2000) * 1e-4 for k in range(3)]))
     # the same limit with the fourth flush pinned (a checkpoint refers to it): nothing of it
     # is given up, so there is no room to say why
-    kept, said = record("pinned.rrd", sizes[3] + 100, pin=3)
-    assert len(kept) == 4 and "no room was left to write why it stopped" in said
+    _, n, said = record("pinned.rrd", pin=3)
+    assert n == 4 and "no room was left to write why it stopped" in said
     run = load_run(tmp_path / "pinned.rrd")
     assert run.stop_reason is None and not run.truncated
     assert len(run.settlement[0]) == 4 * 2000
