@@ -12,12 +12,15 @@ import pytest
 
 from analysis.io import load_run
 from recordings import SHORT, recording
+from tigrain.run import ENERGY_SERIES
 
 SCALARS_ON_TIME = {
     "/sleeper/settlement": "m", "/sleeper/force": "N", "/sleeper/acceleration": "m/s2",
     "/contacts/count": "1", "/contacts/boundary_count": "1", "/contacts/permanent": "1",
     "/energy/kinetic": "J", "/energy/potential": "J", "/energy/elastic": "J",
     "/energy/sleeper_kinetic": "J", "/energy/work_load": "J", "/energy/balance_error": "J",
+    "/energy/work_gravity_sleeper": "J", "/energy/dissipated_viscous": "J",
+    "/energy/dissipated_friction": "J", "/energy/contact_residual": "J",
 }
 SCALARS_ON_CYCLE = {
     "/cycles/settlement": "m", "/cycles/permanent_contacts": "1",
@@ -82,6 +85,13 @@ def test_energy_balance_is_recorded_and_small(run):
     t, _ = run.series("/energy/work_load")
     loading = t > 0
     assert np.abs(err[loading]).max() < 0.02 * np.ptp(work[loading])
+    # the recorded error is the balance of the recorded channels, from the first loading sample
+    from tigrain.energy import CHANNELS, balance_error
+
+    paths = {"kinetic": "/energy/kinetic"} | {k: v[0] for k, v in ENERGY_SERIES.items()}
+    ch = {k: run.series(paths[k])[1][loading] for k in CHANNELS}
+    np.testing.assert_allclose(balance_error(ch), err[loading], rtol=0,
+                               atol=1e-12 * np.ptp(work[loading]))
 
 
 def test_field_maps(run):
