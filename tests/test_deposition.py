@@ -107,3 +107,21 @@ def test_no_grain_outside_the_container(bed):
     assert verts[..., 1].min() > -tol
     assert state["bed_height"] < 0.9 * sc.container.height
     assert np.all(np.isfinite(snap.pos)) and np.all(np.isfinite(snap.vel))
+
+
+def test_sleeper_is_placed_on_the_outline_not_only_the_vertices_under_it():
+    """A grain straddling the sleeper's edge reaches highest where its edge crosses
+    x = x_R, above each of its vertices under the sleeper: the sleeper goes there."""
+    from tigrain.simulation import outline_top
+
+    x_r = 0.025
+    # seed 4 of quick.toml at dt 5e-7 s: grain 34 after deposition
+    grain = np.array([[0.02555884, 0.04474259], [0.02308783, 0.04310134],
+                      [0.02106678, 0.03852801], [0.02151675, 0.03559592],
+                      [0.02398776, 0.03723717], [0.0260088, 0.04181051]])
+    crossing = 0.04310134 + (x_r - 0.02308783) / (0.02555884 - 0.02308783) * (0.04474259 - 0.04310134)
+    assert outline_top(grain[None], x_r) == pytest.approx(crossing, rel=1e-12)
+    assert outline_top(grain[None], 0.03) == pytest.approx(0.04474259)  # all under it
+    assert outline_top(grain[None], 0.02) == -np.inf  # nothing under it
+    beside = grain + [0.01, 0.0]
+    assert outline_top(np.stack([grain, beside]), x_r) == pytest.approx(crossing, rel=1e-12)

@@ -67,6 +67,24 @@ class Observer:
     def on_progress(self, done: float, total: float, info: dict) -> None: ...
 
 
+def outline_top(verts: np.ndarray, x_max: float) -> float:
+    """Highest point of the outlines ``verts`` (N, V, 2) over ``x <= x_max``, m (-inf if
+    none reaches there). An edge that crosses ``x = x_max`` counts up to the crossing: a
+    grain straddling the sleeper's edge can reach higher there than any of its vertices
+    under the sleeper (placing the sleeper on those vertices once started the static load
+    with a 1.3 mm overlap at the sleeper's corner)."""
+    a = verts
+    b = np.roll(verts, -1, axis=1)
+    ends = np.where(a[..., 0] <= x_max, a[..., 1], -np.inf)
+    top = float(ends.max()) if ends.size else -np.inf
+    cross = (a[..., 0] - x_max) * (b[..., 0] - x_max) < 0.0
+    if cross.any():
+        a, b = a[cross], b[cross]
+        y = a[:, 1] + (x_max - a[:, 0]) / (b[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
+        top = max(top, float(y.max()))
+    return top
+
+
 class SampleLog(Observer):
     """Keeps every scene's samples on one timeline (``"time"``: loading) in memory."""
 
@@ -520,11 +538,8 @@ class Simulation:
         rot = e.grain_rot.to_numpy()
         sq = e.sleeper_q.to_numpy()
         for s, st in enumerate(self.states):
-            xr = self.params[s, Engine.P_SLEEPER_XR]
-            verts = q[s, :, None, :2] + rot[s]
-            under = verts[..., 0] < xr
-            top = float(verts[..., 1][under].max()) if under.any() else 0.0
-            sq[s] = (0.0, top + st.scene.sleeper.drop_height, 0.0)
+            top = outline_top(q[s, :, None, :2] + rot[s], self.params[s, Engine.P_SLEEPER_XR])
+            sq[s] = (0.0, max(top, 0.0) + st.scene.sleeper.drop_height, 0.0)
             self._write_params(s, sleeper_on=1)
         e.sleeper_q.from_numpy(sq)
         z = np.zeros_like(sq)
