@@ -76,9 +76,10 @@ def main(argv: list[str] | None = None) -> int:
     span = float(np.ptp(ref["mean"]))
     print(f"{args.seeds} seeds x {len(args.dt)} time steps, {args.cycles} cycles, "
           f"one batch: {wall:.0f} s wall")
-    print("| dt (s) | final settlement, mean +- se (mm) | run-to-run spread / range | "
-          "mean curve vs reference, RMS / range | B mean +- se (mm) | B vs reference |")
-    print("|---|---|---|---|---|---|")
+    print("| dt (s) | final settlement, mean +- se (mm) | median (mm) | run-to-run spread / "
+          "range | mean curve vs reference, RMS / range | B mean +- se (mm) | median B (mm) | "
+          "B vs reference |")
+    print("|---|---|---|---|---|---|---|---|")
     rows = []
     for dt in args.dt:
         st = stats[dt]
@@ -93,8 +94,9 @@ def main(argv: list[str] | None = None) -> int:
                      "B_se_mm": 1e3 * st["B_se"], "B_diff_mm": 1e3 * db,
                      "B_diff_se_mm": 1e3 * se_db})
         print(f"| {dt:g} | {1e3 * st['mean'][-1]:.3f} +- {1e3 * st['se'][-1]:.3f} | "
-              f"{spread:.1%} | {diff:.1%} | {1e3 * st['B_mean']:.3f} +- "
-              f"{1e3 * st['B_se']:.3f} | {1e3 * db:+.3f} +- {1e3 * se_db:.3f} |")
+              f"{1e3 * np.median(hs[:, -1]):.3f} | {spread:.1%} | {diff:.1%} | "
+              f"{1e3 * st['B_mean']:.3f} +- {1e3 * st['B_se']:.3f} | "
+              f"{1e3 * np.median(st['B']):.4f} | {1e3 * db:+.3f} +- {1e3 * se_db:.3f} |")
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"scene": args.scene, "cycles": args.cycles,
