@@ -178,7 +178,9 @@ class Protocol:
 
 @dataclass(frozen=True)
 class Record:
-    samples_per_cycle: int = _f(100, doc="scalar samples per load cycle", check=positive)
+    samples_per_cycle: int = _f(100, doc="scalar samples per load cycle; the loading's time "
+                                "step is solver.dt shortened so that a sample holds a whole "
+                                "number of steps", check=positive)
     frames_per_cycle: int = _f(10, doc="geometry frames per load cycle", check=positive)
     permanent_age: str = _f("1 period",
                             doc="age threshold of permanent contacts: 'K period(s)' or seconds")
