@@ -28,15 +28,7 @@ sys.path.insert(0, str(ROOT))
 
 from analysis.settlement import fit_log_law  # noqa: E402
 from tigrain.scene import load_scene  # noqa: E402
-from tigrain.simulation import Observer, Simulation  # noqa: E402
-
-
-class CycleSettlement(Observer):
-    def __init__(self, n_scenes: int):
-        self.h: list[list[float]] = [[] for _ in range(n_scenes)]
-
-    def on_cycles(self, s, n, values):
-        self.h[s].extend(np.atleast_1d(values["settlement"]).tolist())
+from tigrain.simulation import SampleLog, Simulation  # noqa: E402
 
 
 def ensemble_stats(h: np.ndarray) -> dict:
@@ -63,13 +55,13 @@ def main(argv: list[str] | None = None) -> int:
     cases = [(dt, seed) for dt in args.dt for seed in seeds]
     scenes = [load_scene(args.scene, [*args.overrides, f"seed={seed}", f"solver.dt={dt!r}",
                                       "record.openings=false"]) for dt, seed in cases]
-    log = CycleSettlement(len(scenes))
+    log = SampleLog(len(scenes))
     t0 = time.perf_counter()
     sim = Simulation(scenes, observer=log)
     sim.setup()
     sim.load_cycles(args.cycles)
     wall = time.perf_counter() - t0
-    h = np.array(log.h)  # (scenes, cycles), m
+    h = np.array([log.cycles(s)["settlement"] for s in range(len(scenes))])  # m
     stats = {dt: ensemble_stats(h[[i for i, c in enumerate(cases) if c[0] == dt]])
              for dt in args.dt}
     ref = stats[args.dt[-1]]

@@ -57,25 +57,19 @@ def _child(scene_path, base, overrides, cycles, bed, queue):
     os.environ["TIGRAIN_THREADS"] = "1"
     try:
         from tigrain.scene import load_scene
-        from tigrain.simulation import Observer, Simulation
-
-        class Cycles(Observer):
-            def __init__(self):
-                self.h, self.z = [], []
-
-            def on_cycles(self, s, n, values):
-                self.h.append(float(values["settlement"][0]))
-                self.z.append(float(values["permanent_contacts"][0]))
+        from tigrain.simulation import SampleLog, Simulation
 
         scene = load_scene(scene_path, [*base, *overrides, f"load.cycles={cycles}"])
-        obs = Cycles()
+        obs = SampleLog(timeline=None)  # cycle values only
         sim = Simulation(scene, observer=obs)
         sim.adopt_state(bed)
         sim.step(0)  # compile outside the timing (no step taken)
         t0 = time.perf_counter()
         sim.load_cycles(cycles)
-        queue.put({"h": obs.h, "z": obs.z, "wall_s": time.perf_counter() - t0,
-                   "dt": sim.states[0].dt_load})
+        wall = time.perf_counter() - t0
+        cyc = obs.cycles()
+        queue.put({"h": cyc["settlement"].tolist(), "z": cyc["permanent_contacts"].tolist(),
+                   "wall_s": wall, "dt": sim.states[0].dt_load})
     except Exception as exc:  # reported by the parent
         queue.put({"error": f"{type(exc).__name__}: {exc}"})
 

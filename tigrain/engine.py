@@ -65,10 +65,11 @@ SAMPLE_CHANNELS = (
     "contact_residual", "potential", "elastic", "sleeper_kinetic",
 )
 CH = {name: k for k, name in enumerate(SAMPLE_CHANNELS)}
-#: Cumulative energy exchanges, in ``Engine.energy_acc``'s column order (the sample
-#: channels of the same names follow each other in this order).
+#: Cumulative energy exchanges, in ``Engine.energy_acc``'s column order; each is sampled
+#: into the sample channel of the same name.
 ENERGY_ACC = ("work_load", "work_gravity_sleeper", "dissipated_viscous",
               "dissipated_friction", "contact_residual")
+EA = {name: k for k, name in enumerate(ENERGY_ACC)}
 #: Per-scene accumulators since the last reset (cycle integrals and peaks).
 ACC_CHANNELS = ("int_y", "int_permanent", "int_contacts", "peak_abs_a", "peak_a", "min_a",
                 "elapsed", "int_a_sin", "int_a_cos")
@@ -768,11 +769,13 @@ class Engine:
         if ti.static(self.layout.energy):
             v_s = 0.5 * (v_s_before + self.sleeper_v_y(s))
             ms = self.param[s, Engine.P_SLEEPER_MASS]
-            self.energy_acc[s, 0] += -load * v_s * dt  # load pushes down, v up positive
-            self.energy_acc[s, 1] += ms * self.param[s, Engine.P_GY] * v_s * dt
-            self.energy_acc[s, 2] += e_visc
-            self.energy_acc[s, 3] += e_fric
-            self.energy_acc[s, 4] += e_res
+            # the load pushes down, v is up positive
+            self.energy_acc[s, EA["work_load"]] += -load * v_s * dt
+            self.energy_acc[s, EA["work_gravity_sleeper"]] += (
+                ms * self.param[s, Engine.P_GY] * v_s * dt)
+            self.energy_acc[s, EA["dissipated_viscous"]] += e_visc
+            self.energy_acc[s, EA["dissipated_friction"]] += e_fric
+            self.energy_acc[s, EA["contact_residual"]] += e_res
         return z, zb, zp, depth_max
 
     @ti.func
@@ -857,7 +860,7 @@ class Engine:
             self.sample_buf[s, k, CH["depth_max"]] = depth
             if ti.static(self.layout.energy):
                 for e in ti.static(range(len(ENERGY_ACC))):
-                    self.sample_buf[s, k, CH["work_load"] + e] = self.energy_acc[s, e]
+                    self.sample_buf[s, k, CH[ENERGY_ACC[e]]] = self.energy_acc[s, e]
                 self.sample_buf[s, k, CH["potential"]] = self.potential(s)
                 self.sample_buf[s, k, CH["elastic"]] = self.elastic(s)
                 v_s = self.sleeper_v_y(s)

@@ -563,7 +563,7 @@ class Recorder:
         os.lseek(self._fd, 0, os.SEEK_END)
         # (length, last logged time) at the flushes since the last pinned one, oldest first:
         # where a file that cannot be written further may be cut back to say why it stopped.
-        self._boundaries: deque[tuple[int, float | None]] = deque([(self._size, None)], maxlen=256)
+        self._boundaries: deque[tuple[int, float | None]] = deque(maxlen=256)
         self._streams: list[rr.RecordingStream] = [self._file]
         self._viewer: rr.RecordingStream | None = None
         if spawn or connect:
@@ -1111,7 +1111,7 @@ class Recorder:
         t = getattr(self, "_flushed_t", None)
         try:
             os.truncate(self.path, self._size)  # drop a message cut off by the failed write
-            while self._size >= RRD_HEADER_BYTES and not said:
+            while self._size >= RRD_HEADER_BYTES:
                 said = self._append_reason(reason)
                 if said or len(self._boundaries) < 2:
                     break

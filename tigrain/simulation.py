@@ -86,22 +86,34 @@ def outline_top(verts: np.ndarray, x_max: float) -> float:
 
 
 class SampleLog(Observer):
-    """Keeps every scene's samples on one timeline (``"time"``: loading) in memory."""
+    """Keeps every scene's samples on one timeline (``"time"``: loading; ``None``: none)
+    and its cycle values in memory."""
 
-    def __init__(self, n_scenes: int = 1, timeline: str = "time"):
+    def __init__(self, n_scenes: int = 1, timeline: str | None = "time"):
         self.timeline = timeline
         self.rows: list[list[dict[str, np.ndarray]]] = [[] for _ in range(n_scenes)]
+        self.cycle_rows: list[list[dict[str, np.ndarray]]] = [[] for _ in range(n_scenes)]
 
     def on_samples(self, s: int, timeline: str, samples: dict[str, np.ndarray]) -> None:
         if timeline == self.timeline:
             self.rows[s].append(samples)
 
+    def on_cycles(self, s: int, n: np.ndarray, values: dict[str, np.ndarray]) -> None:
+        self.cycle_rows[s].append({"n": n, **values})
+
     def channels(self, s: int = 0) -> dict[str, np.ndarray]:
         """Scene ``s``'s samples so far, one array per channel."""
-        if not self.rows[s]:
-            raise ValueError(f"scene {s} has no samples on '{self.timeline}' yet")
-        return {k: np.concatenate([np.atleast_1d(r[k]) for r in self.rows[s]])
-                for k in self.rows[s][0]}
+        return self._joined(self.rows[s], f"scene {s} has no samples on '{self.timeline}' yet")
+
+    def cycles(self, s: int = 0) -> dict[str, np.ndarray]:
+        """Scene ``s``'s cycle values so far (``"n"``: the cycle numbers), one array each."""
+        return self._joined(self.cycle_rows[s], f"scene {s} has no cycles yet")
+
+    @staticmethod
+    def _joined(rows: list[dict[str, np.ndarray]], empty: str) -> dict[str, np.ndarray]:
+        if not rows:
+            raise ValueError(empty)
+        return {k: np.concatenate([np.atleast_1d(r[k]) for r in rows]) for k in rows[0]}
 
 
 @dataclass
