@@ -213,13 +213,23 @@ class Engine:
         return P
 
     @ti.func
-    def sleeper_polygon(self, s, origin):
-        sq = self.sleeper_q[s]
-        y0 = sq[1] - origin[1]
+    def sleeper_polygon(self, s, origin, n: ti.template()):
+        """The sleeper's rectangle relative to ``origin`` as a CCW n-gon (n >= 4) and its
+        centroid: corners (x0, y0), (x1, y0), (x1, y1), then n - 4 vertices collinear on
+        the top face (which grains do not touch), then (x0, y1)."""
+        y0 = self.sleeper_q_y(s) - origin[1]
         y1 = y0 + self.param[s, Engine.P_SLEEPER_H]
         x0 = self.param[s, Engine.P_SLEEPER_XL] - origin[0]
         x1 = self.param[s, Engine.P_SLEEPER_XR] - origin[0]
-        return ti.Matrix([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dt=float)
+        Q = ti.Matrix.zero(float, n, 2)
+        Q[0, 0] = x0
+        Q[0, 1] = y0
+        Q[1, 0] = x1
+        Q[1, 1] = y0
+        for k in ti.static(range(2, n)):  # (x1, y1) down to (x0, y1)
+            Q[k, 0] = x1 + (x0 - x1) * ((k - 2) / (n - 3))
+            Q[k, 1] = y1
+        return Q, vec2(0.5 * (x0 + x1), 0.5 * (y0 + y1))
 
     @ti.func
     def sleeper_q_y(self, s):
@@ -452,11 +462,15 @@ class Engine:
         n_old = self.contact_count[s, i]
         for k in range(n_old):
             old_j[k] = self.contact_other[s, i, k]
-        # old history values, copied too (they are overwritten slot by slot)
+        # old history values, copied too (they are overwritten slot by slot); a feature
+        # that is off keeps a one-slot placeholder (every local is zeroed each step)
+        KF = ti.static(K if self.layout.friction else 1)
+        KE = ti.static(K if self.layout.energy else 1)
+        KO = ti.static(K if self.layout.openings else 1)
         old_age = ti.Vector.zero(float, K)
-        old_ut = ti.Vector.zero(float, K)
-        old_work = ti.Matrix.zero(float, K, 3)  # stored work, overlap, normal force
-        old_pt = ti.Matrix.zero(float, K, 2)
+        old_ut = ti.Vector.zero(float, KF)
+        old_work = ti.Matrix.zero(float, KE, 3)  # stored work, overlap, normal force
+        old_pt = ti.Matrix.zero(float, KO, 2)
         for k in range(n_old):
             old_age[k] = self.contact_age[s, i, k]
             if ti.static(self.layout.friction):
@@ -465,9 +479,10 @@ class Engine:
                 old_work[k, 0] = self.contact_work[s, i, k]
                 old_work[k, 1] = self.contact_depth[s, i, k]
                 old_work[k, 2] = self.contact_fn[s, i, k]
-            p = self.contact_point[s, i, k]
-            old_pt[k, 0] = p[0]
-            old_pt[k, 1] = p[1]
+            if ti.static(self.layout.openings):
+                p = self.contact_point[s, i, k]
+                old_pt[k, 0] = p[0]
+                old_pt[k, 1] = p[1]
         ci = vec2(self.grain_q[s, i][0], self.grain_q[s, i][1])
         P = self.grain_polygon(s, i, ci)
         m_i = self.grain_mass[s, i]
@@ -483,7 +498,13 @@ class Engine:
         mu = self.param[s, Engine.P_MU]
         # ---- candidate pairs: 0..nbr_count-1 neighbours, then the 4 boundaries ----------
         n_nbr = self.nbr_count[s, i]
+        V = ti.static(self.layout.n_vertices)
+        W = ti.static(max(V, 4))  # the sleeper as a W-gon: one polygon call site if W == V
         for c in range(n_nbr + 4):
+            # Each geometry function has one call site in this loop (the code of an
+            # inlined, unrolled overlap is large: two copies on alternating branches ran
+            # at half the speed of one): the candidate picks the polygon or the wall, the
+            # calls follow.
             j = -1
             area = 0.0
             normal = vec2(0.0)
@@ -492,16 +513,21 @@ class Engine:
             seg = 0.0
             m_red = m_i
             mu_c = mu
+            polygon = False  # polygon-polygon against Q, centroid cq
+            halfplane = False  # against the wall region dot(normal, p) >= wall_c
+            Q = ti.Matrix.zero(float, V, 2)
+            cq = vec2(0.0)
+            wall_c = 0.0
+            sleeper = False
             if c < n_nbr:
                 j = self.nbr[s, i, c]
                 cj = vec2(self.grain_q[s, j][0], self.grain_q[s, j][1])
                 reach = r_i + self.grain_radius[s, j]
                 if (cj - ci).norm_sqr() < reach * reach:
                     Q = self.grain_polygon(s, j, ci)
-                    if not separated_along(P, Q, cj - ci):
-                        area, normal, mid, cen, seg, depth = overlap_polygon_polygon(
-                            P, Q, cj - ci)
-                        point = self.force_point(mid, cen)
+                    cq = cj - ci
+                    polygon = not separated_along(P, Q, cq)
+                    if polygon:
                         m_j = self.grain_mass[s, j]
                         m_red = m_i * m_j / (m_i + m_j)
             else:
@@ -509,37 +535,40 @@ class Engine:
                 j = N + b
                 mu_c = self.param[s, Engine.P_MU_WALL]
                 if b == FLOOR:
-                    if ci[1] - r_i < 0.0:
-                        normal = vec2(0.0, -1.0)
-                        area, mid, cen, seg, depth = overlap_polygon_halfplane(
-                            P, normal, ci[1])  # region -y >= y_c  <=>  world y <= 0
-                        point = self.force_point(mid, cen)
+                    halfplane = ci[1] - r_i < 0.0
+                    normal = vec2(0.0, -1.0)
+                    wall_c = ci[1]  # region -y >= y_c  <=>  world y <= 0
                 elif b == WALL:
                     w = self.param[s, Engine.P_WIDTH]
-                    if ci[0] + r_i > w:
-                        normal = vec2(1.0, 0.0)
-                        area, mid, cen, seg, depth = overlap_polygon_halfplane(
-                            P, normal, w - ci[0])
-                        point = self.force_point(mid, cen)
+                    halfplane = ci[0] + r_i > w
+                    normal = vec2(1.0, 0.0)
+                    wall_c = w - ci[0]
                 elif b == SYMMETRY:
                     mu_c = 0.0
-                    if ci[0] - r_i < 0.0:
-                        normal = vec2(-1.0, 0.0)
-                        area, mid, cen, seg, depth = overlap_polygon_halfplane(P, normal,
-                                                                               ci[0])
-                        point = self.force_point(mid, cen)
+                    halfplane = ci[0] - r_i < 0.0
+                    normal = vec2(-1.0, 0.0)
+                    wall_c = ci[0]
                 else:
                     if ti.static(self.layout.sleeper):
                         if self.param[s, Engine.P_SLEEPER_ON] > 0.0:
-                            sq = self.sleeper_q[s]
-                            ys = sq[1]
+                            ys = self.sleeper_q_y(s)
                             if ci[1] + r_i > ys and ci[0] - r_i < self.param[
                                     s, Engine.P_SLEEPER_XR]:
-                                Q = self.sleeper_polygon(s, ci)
-                                cq = vec2(0.5 * (Q[0, 0] + Q[1, 0]), 0.5 * (Q[0, 1] + Q[2, 1]))
-                                area, normal, mid, cen, seg, depth = \
-                                    overlap_polygon_polygon(P, Q, cq)
-                                point = self.force_point(mid, cen)
+                                sleeper = True
+                                if ti.static(W == V):
+                                    Q, cq = self.sleeper_polygon(s, ci, W)
+                                    polygon = True
+            if polygon:
+                area, normal, mid, cen, seg, depth = overlap_polygon_polygon(P, Q, cq)
+                point = self.force_point(mid, cen)
+            elif halfplane:
+                area, mid, cen, seg, depth = overlap_polygon_halfplane(P, normal, wall_c)
+                point = self.force_point(mid, cen)
+            if ti.static(W != V):
+                if sleeper:
+                    R, cr = self.sleeper_polygon(s, ci, W)
+                    area, normal, mid, cen, seg, depth = overlap_polygon_polygon(P, R, cr)
+                    point = self.force_point(mid, cen)
             if area > 0.0 and depth > 0.0:
                 if nk >= K:
                     self.set_fail(s, FAIL_CONTACTS, i, j, 0.0)
@@ -551,7 +580,8 @@ class Engine:
                         if old_j[k] == j:
                             old_used[k] = 1
                             age_old = old_age[k]
-                            ut_old = old_ut[k]
+                            if ti.static(self.layout.friction):
+                                ut_old = old_ut[k]
                             if ti.static(self.layout.energy):
                                 old_energy = vec3(old_work[k, 0], old_work[k, 1],
                                                   old_work[k, 2])
