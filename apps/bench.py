@@ -10,6 +10,12 @@ Cases (``--case``, default all):
   times (every other copy mirrored, so copies meet wall side to wall side and symmetry
   side to symmetry side) in a container as many times wider, and timed after a short
   warm-up; one scene on one core, ``--grains`` sets the counts.
+* ``speed-error`` (record ``speed-error-defaults``): the shipped defaults' point of the
+  speed-against-error study (``docs/performance.md``): ``--error-cycles`` load cycles of
+  ``assets/scenes/quick.toml`` (40 grains, ``--set`` applies) from one deposited bed at the
+  defaults and at the reference step (Verlet, 2.5e-7 s), each in its own one-thread
+  process; speed of the defaults' run and its errors of settlement, ``B`` and permanent
+  contacts against the reference (``apps/speed_error.py``).
 
 Each case runs for one scene on one core and for two workers on two cores, both as two
 worker processes (one thread each) and as two batched scenes in one engine (two threads).
@@ -35,7 +41,8 @@ from tigrain.errors import TigrainError
 
 HELP = "measure engine speed (grain-steps per second)"
 ROOT = Path(__file__).resolve().parents[1]
-CASES = ("settled-175", "loaded-175", "scale")
+CASES = ("settled-175", "loaded-175", "scale", "speed-error")
+QUICK = ROOT / "assets" / "scenes" / "quick.toml"
 SCALE_GRAINS = (175, 700, 2800, 11200, 22400)
 
 
@@ -52,6 +59,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="worker counts to measure (default 1 and 2)")
     p.add_argument("--grains", type=int, nargs="+", default=list(SCALE_GRAINS),
                    help="grain counts of the scale case (multiples of the bed's count)")
+    p.add_argument("--error-cycles", type=int, default=10,
+                   help="load cycles of the speed-error case")
 
 
 def cache_dir() -> Path:
@@ -273,15 +282,25 @@ def main(args: argparse.Namespace) -> int:
 
     if args.steps < 1 or args.repeats < 1:
         raise UserError("--steps and --repeats must be >= 1")
-    import contextlib
-
-    with contextlib.redirect_stdout(sys.stderr):  # Taichi's banner: keep --json output clean
+    if args.error_cycles < 3:
+        raise UserError("--error-cycles must be >= 3 (the log law's fit needs 3 cycles)")
+    with _stdout_to_stderr():  # Taichi's banner: keep --json output clean
         import taichi  # noqa: F401
     cases = args.case or list(CASES)
     workers = args.workers or [1, 2]
     # make sure the settled bed exists before workers race to create it
     records = []
     for case in cases:
+        if case == "speed-error":
+            rec = measure_speed_error(args.overrides, args.error_cycles)
+            records.append(rec)
+            if not args.json:
+                print(f"{rec['case']}: {rec['grain_steps_per_s'] / 1e6:.2f} M grain-steps/s "
+                      f"at dt {rec['dt']:.3g} s ({rec['reference_wall_s'] / rec['wall_s']:.1f}x "
+                      f"the reference's speed); errors over {rec['cycles']} cycles: settlement "
+                      f"{rec['settlement_error']:.3f}, B {rec['B_error']:.3f}, permanent "
+                      f"contacts {rec['permanent_error']:.3f}", flush=True)
+            continue
         if case == "scale":
             for n in args.grains:
                 rec = run_case(case, 1, "single", args, n_grains=n)
@@ -309,6 +328,37 @@ def main(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(records, indent=1))
     return 0
+
+
+def measure_speed_error(overrides: list[str], cycles: int) -> dict:
+    """The defaults' speed and errors against the reference on ``quick.toml``."""
+    from apps.speed_error import DEFAULTS, REFERENCE, errors, run_variant, settled_bed
+
+    base = [*overrides, "record.openings=false"]
+    with _stdout_to_stderr():
+        bed = settled_bed(str(QUICK), base)
+    runs = {}
+    for name, extra in (REFERENCE, DEFAULTS):
+        runs[name] = run_variant(str(QUICK), base, extra, cycles, bed)
+        if "error" in runs[name]:
+            raise TigrainError(f"bench speed-error: {name} failed: {runs[name]['error']}")
+    ref, run = runs[REFERENCE[0]], runs[DEFAULTS[0]]
+    return {
+        "case": "speed-error-defaults", "scene": QUICK.name, "n_grains": run["n_grains"],
+        "n_scenes": 1, "workers": 1, "mode": "single", "dt": run["dt"],
+        "integrator": run["integrator"], "cycles": cycles,
+        "steps_per_s": run["steps"] / run["wall_s"],
+        "grain_steps_per_s": run["steps"] / run["wall_s"] * run["n_grains"],
+        "peak_rss_mb": run["peak_rss_mb"], "wall_s": run["wall_s"],
+        "reference": REFERENCE[0], "reference_dt": ref["dt"],
+        "reference_wall_s": ref["wall_s"], **errors(run, ref),
+    }
+
+
+def _stdout_to_stderr():
+    import contextlib
+
+    return contextlib.redirect_stdout(sys.stderr)
 
 
 def settled_simulation_cache_only(args) -> None:

@@ -23,23 +23,20 @@ from __future__ import annotations
 
 import argparse
 import json
-import multiprocessing as mp
-import os
 import sys
-import time
 from pathlib import Path
-
-import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from apps.speed_error import DEFAULTS, REFERENCE, errors, run_variant, settled_bed  # noqa: E402
+
 #: name -> overrides on top of the scene; the first is the reference.
 VARIANTS = {
-    "reference (verlet dt 2.5e-7)": ["solver.dt=2.5e-7"],
+    REFERENCE[0]: REFERENCE[1],
     "verlet dt 5e-7": ["solver.dt=5e-7"],
     "verlet dt 1e-6": ["solver.dt=1e-6"],
-    "verlet dt 2e-6 (default)": [],
+    DEFAULTS[0]: DEFAULTS[1],
     "verlet dt 4e-6": ["solver.dt=4e-6"],
     "gear 4 dt 2e-6": ["solver.integrator=gear", "solver.gear_values=4"],
     "gear 5 dt 2e-6": ["solver.integrator=gear", "solver.gear_values=5"],
@@ -50,38 +47,6 @@ VARIANTS = {
     "skin 0.1 r (rebuild often)": ["solver.skin=0.1"],
     "skin 0.6 r (rebuild rarely)": ["solver.skin=0.6"],
 }
-
-
-def _child(scene_path, base, overrides, cycles, bed, queue):
-    os.dup2(2, 1)  # Taichi's banner off stdout
-    os.environ["TIGRAIN_THREADS"] = "1"
-    try:
-        from tigrain.scene import load_scene
-        from tigrain.simulation import SampleLog, Simulation
-
-        scene = load_scene(scene_path, [*base, *overrides, f"load.cycles={cycles}"])
-        obs = SampleLog(timeline=None)  # cycle values only
-        sim = Simulation(scene, observer=obs)
-        sim.adopt_state(bed)
-        sim.step(0)  # compile outside the timing (no step taken)
-        t0 = time.perf_counter()
-        sim.load_cycles(cycles)
-        wall = time.perf_counter() - t0
-        cyc = obs.cycles()
-        queue.put({"h": cyc["settlement"].tolist(), "z": cyc["permanent_contacts"].tolist(),
-                   "wall_s": wall, "dt": sim.states[0].dt_load})
-    except Exception as exc:  # reported by the parent
-        queue.put({"error": f"{type(exc).__name__}: {exc}"})
-
-
-def run_variant(scene_path, base, overrides, cycles, bed) -> dict:
-    ctx = mp.get_context("spawn")
-    queue = ctx.Queue()
-    p = ctx.Process(target=_child, args=(scene_path, base, overrides, cycles, str(bed), queue))
-    p.start()
-    out = queue.get()
-    p.join()
-    return out
 
 
 def plot(records, scene_name: str, cycles: int, path) -> None:
@@ -114,10 +79,6 @@ def plot(records, scene_name: str, cycles: int, path) -> None:
 
 
 def main(argv=None) -> int:
-    from analysis.settlement import fit_log_law
-    from apps.bench import settled_batch
-    from tigrain.scene import load_scene
-
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--scene", default=str(ROOT / "assets" / "scenes" / "quick.toml"))
     ap.add_argument("--set", dest="overrides", action="append", default=[])
@@ -133,7 +94,7 @@ def main(argv=None) -> int:
         return 0
 
     base = [*args.overrides, "record.openings=false"]
-    _, bed = settled_batch([load_scene(args.scene, base)])  # deposited once, cached
+    bed = settled_bed(args.scene, base)  # deposited once, cached
     names = [n for n in VARIANTS if not args.only or any(o in n for o in args.only)]
     ref_name = next(iter(VARIANTS))
     if ref_name not in names:
@@ -147,21 +108,12 @@ def main(argv=None) -> int:
         results[name] = r
         print(f"{name}: {r['wall_s']:.1f} s", flush=True)
     ref = results[ref_name]
-    n = np.arange(1, args.cycles + 1)
-    h_ref, z_ref = np.array(ref["h"]), np.array(ref["z"])
-    B_ref = fit_log_law(n, h_ref).B
     records = []
     print(f"\n{'variant':32s} {'wall s':>7s} {'speed-up':>8s} {'h err':>8s} {'B err':>8s} "
           f"{'z err':>8s}")
     for name, r in results.items():
-        h, z = np.array(r["h"]), np.array(r["z"])
-        rec = {
-            "variant": name, "overrides": VARIANTS[name], "wall_s": r["wall_s"],
-            "dt": r["dt"], "cycles": args.cycles,
-            "settlement_error": float(np.sqrt(np.mean((h - h_ref) ** 2)) / np.ptp(h_ref)),
-            "B_error": float(abs(fit_log_law(n, h).B - B_ref) / abs(B_ref)),
-            "permanent_error": float(np.sqrt(np.mean((z - z_ref) ** 2)) / np.mean(z_ref)),
-        }
+        rec = {"variant": name, "overrides": VARIANTS[name], "wall_s": r["wall_s"],
+               "dt": r["dt"], "cycles": args.cycles, **errors(r, ref)}
         records.append(rec)
         print(f"{name:32s} {rec['wall_s']:7.1f} {ref['wall_s'] / rec['wall_s']:8.2f} "
               f"{rec['settlement_error']:8.3f} {rec['B_error']:8.3f} "

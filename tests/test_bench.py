@@ -1,0 +1,50 @@
+"""``tigrain bench --json``: the records' keys and values are what the issues name.
+
+Speed itself is never asserted here (shared machines are noisy; ``docs/performance.md``
+quotes medians); this checks that the command measures what it says: the settled case
+timed on one core, and the defaults' speed-against-error point against its reference.
+"""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+QUICK = ROOT / "assets" / "scenes" / "quick.toml"
+KEYS = {"case", "n_grains", "n_scenes", "workers", "dt", "integrator", "steps_per_s",
+        "grain_steps_per_s", "peak_rss_mb"}
+
+
+def bench(tmp_path, *args):
+    env = dict(os.environ, TIGRAIN_CACHE=str(tmp_path / "cache"))
+    proc = subprocess.run([sys.executable, "-m", "apps.cli", "bench", "--json", *args],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return json.loads(proc.stdout)  # stdout holds the JSON alone
+
+
+def test_settled_case_record(tmp_path):
+    (rec,) = bench(tmp_path, "--case", "settled-175", "--workers", "1", "--steps", "200",
+                   "--repeats", "2", "--scene", str(QUICK))
+    assert KEYS <= rec.keys()
+    assert rec["case"] == "settled-175" and rec["n_grains"] == 40
+    assert (rec["n_scenes"], rec["workers"], rec["integrator"]) == (1, 1, "verlet")
+    assert rec["grain_steps_per_s"] == rec["steps_per_s"] * 40
+    assert rec["grain_steps_per_s_min"] <= rec["grain_steps_per_s"] <= rec[
+        "grain_steps_per_s_max"]
+    assert rec["peak_rss_mb"] > 10
+
+
+def test_speed_error_record_of_the_defaults(tmp_path):
+    (rec,) = bench(tmp_path, "--case", "speed-error", "--error-cycles", "3")
+    assert KEYS <= rec.keys()
+    assert rec["case"] == "speed-error-defaults" and rec["cycles"] == 3
+    # the defaults' step is the scene's (2e-6 s rounded to whole steps a sample), the
+    # reference's 8 times smaller, and the reference takes longer
+    assert abs(rec["dt"] - 2e-6) < 0.01 * 2e-6
+    assert abs(rec["reference_dt"] - 2.5e-7) < 0.01 * 2.5e-7
+    assert rec["reference_wall_s"] > rec["wall_s"]
+    for key in ("settlement_error", "B_error", "permanent_error"):
+        assert 0.0 <= rec[key] < 10.0, key  # finite, and not a different bed
