@@ -3,13 +3,10 @@
 Pure ``ti.func`` s, no state. The method (one reading of the paper's "contact segment
 relating the couple of intersection points", ``shared/design/model.md``):
 
-* The side value of every vertex of P against every edge line of Q (and of Q against P)
-  is computed once. If all of P's vertices lie outside one of Q's lines (or the reverse)
-  the polygons are separated. Otherwise each edge of P is clipped against the half-planes
-  of Q's edges (Cyrus-Beck) from its two ends' side values: the piece of the edge inside
-  Q is ``[t0, t1]`` in the edge's parameter. The pieces of P inside Q and of Q inside P
-  are exactly the boundary of the overlap polygon, so the shoelace sum of their cross
-  products is the overlap area, with no intermediate polygon buffer.
+* Each edge of P is clipped against the half-planes of Q's edges (Cyrus-Beck): the piece
+  of the edge inside Q is ``[t0, t1]`` in the edge's parameter. The pieces of P inside Q
+  and of Q inside P are exactly the boundary of the overlap polygon, so the shoelace sum
+  of their cross products is the overlap area, with no intermediate polygon buffer.
 * Along P's outline, consecutive pieces that meet at a shared vertex form one *chain*
   (an arc of P inside Q). A chain starts at an entry point and ends at an exit point:
   these are the crossing points of the two outlines. Continuity through a vertex is
@@ -25,10 +22,9 @@ relating the couple of intersection points", ``shared/design/model.md``):
 * The overlap ``u_n`` is the overlap area divided by the segment length: the mean
   penetration depth. It goes to 0 continuously as a contact opens, also at a corner.
 
-Speed: the edge loops are runtime loops, not unrolled. An inlined, fully unrolled overlap is
-large; two copies of it in one loop body (the grain and the sleeper call sites) ran at half
-the speed of one (``benchmarks/overlap.py``), and the engine keeps one call site per
-function.
+Speed: the edge loops are runtime loops, not unrolled, and the engine calls each function
+from one site only (the sleeper is a padded polygon): the inlined, fully unrolled overlap
+is large, and the step ran faster with less code in its loop (``docs/performance.md``).
 
 All coordinates passed in are relative to P's centroid (precision: positions are ~0.1 m,
 overlaps ~1e-6 m). Vertices are CCW; a polygon's vertex count is static (shapes with
@@ -51,6 +47,33 @@ def cross2(a, b):
 def perp(a):
     """``a`` rotated by +90 degrees."""
     return vec2(-a[1], a[0])
+
+
+@ti.func
+def clip_segment_polygon(a, b, Q: ti.template(), strict: ti.template()):
+    """Parameter interval ``[t0, t1]`` of segment a->b inside convex CCW polygon Q.
+
+    Returns ``(t0, t1)``; the piece is empty unless ``t1 > t0``. A segment lying on one
+    of Q's edge lines counts as inside unless ``strict``: the second pass of an overlap
+    uses ``strict`` so that collinear pieces of the two outlines are summed once.
+    """
+    d = b - a
+    t0 = 0.0
+    t1 = 1.0
+    nq = ti.static(Q.n)
+    for m in ti.static(range(nq)):
+        q0 = vec2(Q[m, 0], Q[m, 1])
+        q1 = vec2(Q[(m + 1) % nq, 0], Q[(m + 1) % nq, 1])
+        e = q1 - q0
+        f0 = cross2(e, a - q0)  # >= 0 inside the half-plane of edge m
+        df = cross2(e, d)
+        if df > 0.0:
+            t0 = ti.max(t0, -f0 / df)
+        elif df < 0.0:
+            t1 = ti.min(t1, -f0 / df)
+        elif f0 < 0.0 or (ti.static(strict) and f0 <= 0.0):
+            t1 = -1.0  # parallel and outside (or on the line, strict): empty
+    return t0, t1
 
 
 @ti.func
@@ -127,6 +150,18 @@ def _crossings(P: ti.template(), T0: ti.template(), T1: ti.template()):
 
 
 @ti.func
+def _segment_distance2(c, a, b):
+    """Squared distance from point c to the segment a-b."""
+    d = b - a
+    dd = d.dot(d)
+    t = 0.0
+    if dd > 0.0:
+        t = ti.min(ti.max((c - a).dot(d) / dd, 0.0), 1.0)
+    e = a + t * d - c
+    return e.dot(e)
+
+
+@ti.func
 def _shoelace(pa, pb, o, found, area2, csum):
     """Add the outline piece pa->pb to the shoelace sums of an overlap polygon.
 
@@ -147,59 +182,6 @@ def _shoelace(pa, pb, o, found, area2, csum):
 
 
 @ti.func
-def _sides(P: ti.template(), Q: ti.template()):
-    """``S[k, m] = cross(e_m, p_k - q_m)``: >= 0 when P's vertex k is on the inner side of
-    Q's edge line m (``e_m = q_{m+1} - q_m``). Both ends of an edge of P read the same
-    values, so the pieces of two edges meeting at a vertex agree on that vertex."""
-    npv = ti.static(P.n)
-    nqv = ti.static(Q.n)
-    S = ti.Matrix.zero(float, npv, nqv)
-    for m in ti.static(range(nqv)):
-        q0 = vec2(Q[m, 0], Q[m, 1])
-        e = vec2(Q[(m + 1) % nqv, 0], Q[(m + 1) % nqv, 1]) - q0
-        for k in ti.static(range(npv)):
-            S[k, m] = e[0] * (P[k, 1] - q0[1]) - e[1] * (P[k, 0] - q0[0])
-    return S
-
-
-@ti.func
-def _separated(S: ti.template()):
-    """True when every vertex of P is outside one of Q's edge lines (a separating axis)."""
-    sep = False
-    for m in ti.static(range(S.m)):
-        out = True
-        for k in ti.static(range(S.n)):
-            out = out and S[k, m] < 0.0
-        sep = sep or out
-    return sep
-
-
-@ti.func
-def _clip_edge(S: ti.template(), k, strict: ti.template()):
-    """Parameter interval ``[t0, t1]`` of P's edge k (vertex k to k+1) inside Q, from the
-    side values ``S`` (Cyrus-Beck). The piece is empty unless ``t1 > t0``. An edge lying on
-    one of Q's edge lines counts as inside unless ``strict``: the second pass of an overlap
-    uses ``strict`` so that collinear pieces of the two outlines are summed once."""
-    kn = (k + 1) % S.n
-    t0 = 0.0
-    t1 = 1.0
-    for m in ti.static(range(S.m)):
-        f0 = S[k, m]
-        f1 = S[kn, m]
-        if f0 < 0.0:
-            if f1 < 0.0:
-                t1 = -1.0  # both ends outside this line
-            else:
-                t0 = ti.max(t0, f0 / (f0 - f1))  # entering
-        elif f1 < 0.0:
-            t1 = ti.min(t1, f0 / (f0 - f1))  # leaving
-        elif ti.static(strict):
-            if f0 == 0.0 and f1 == 0.0:
-                t1 = -1.0  # on the line: the other pass has it
-    return t0, t1
-
-
-@ti.func
 def overlap_polygon_polygon(P: ti.template(), Q: ti.template(), cq):
     """Overlap of convex polygons P and Q (both CCW, coordinates relative to P's centroid).
 
@@ -208,10 +190,6 @@ def overlap_polygon_polygon(P: ti.template(), Q: ti.template(), cq):
     middle of the contact segment (relative); the overlap polygon's centroid (relative);
     length of the contact segment (m, 0 for the containment fallback); mean penetration
     depth ``u_n = area / segment`` (m). ``area <= 0`` means no contact.
-
-    The side values of every vertex against every edge line of the other polygon are
-    computed once; a polygon whose vertices all lie outside one of the other's edge lines
-    is separated (no clipping), and an edge is clipped from its two ends' values alone.
     """
     npv = ti.static(P.n)
     nqv = ti.static(Q.n)
@@ -222,26 +200,32 @@ def overlap_polygon_polygon(P: ti.template(), Q: ti.template(), cq):
     csum = vec2(0.0)  # sum of (a + b) cross(a, b) about o: 6 area x (centroid - o)
     o = vec2(0.0)
     found = False
-    SP = _sides(P, Q)
-    if not _separated(SP):
-        SQ = _sides(Q, P)
-        if not _separated(SQ):
-            for k in range(npv):
-                t0, t1 = _clip_edge(SP, k, False)
-                T0[k] = t0
-                T1[k] = t1
-                if t1 > t0:
-                    a = vec2(P[k, 0], P[k, 1])
-                    b = vec2(P[(k + 1) % npv, 0], P[(k + 1) % npv, 1])
-                    o, found, area2, csum = _shoelace(a + t0 * (b - a), a + t1 * (b - a), o,
-                                                      found, area2, csum)
-            for m in range(nqv):
-                t0, t1 = _clip_edge(SQ, m, True)
-                if t1 > t0:
-                    a = vec2(Q[m, 0], Q[m, 1])
-                    b = vec2(Q[(m + 1) % nqv, 0], Q[(m + 1) % nqv, 1])
-                    o, found, area2, csum = _shoelace(a + t0 * (b - a), a + t1 * (b - a), o,
-                                                      found, area2, csum)
+    # an edge that misses the other polygon's circumcircle has no piece inside it
+    rp2 = 0.0
+    for k in ti.static(range(npv)):
+        rp2 = ti.max(rp2, P[k, 0] * P[k, 0] + P[k, 1] * P[k, 1])
+    rq2 = 0.0
+    for m in ti.static(range(nqv)):
+        rq2 = ti.max(rq2, (Q[m, 0] - cq[0]) ** 2 + (Q[m, 1] - cq[1]) ** 2)
+    for k in range(npv):
+        a = vec2(P[k, 0], P[k, 1])
+        b = vec2(P[(k + 1) % npv, 0], P[(k + 1) % npv, 1])
+        T1[k] = -1.0
+        if _segment_distance2(cq, a, b) <= rq2 * (1.0 + 1e-9):
+            t0, t1 = clip_segment_polygon(a, b, Q, False)
+            T0[k] = t0
+            T1[k] = t1
+            if t1 > t0:
+                o, found, area2, csum = _shoelace(a + t0 * (b - a), a + t1 * (b - a), o,
+                                                  found, area2, csum)
+    for m in range(nqv):
+        a = vec2(Q[m, 0], Q[m, 1])
+        b = vec2(Q[(m + 1) % nqv, 0], Q[(m + 1) % nqv, 1])
+        if _segment_distance2(vec2(0.0), a, b) <= rp2 * (1.0 + 1e-9):
+            t0, t1 = clip_segment_polygon(a, b, P, True)
+            if t1 > t0:
+                o, found, area2, csum = _shoelace(a + t0 * (b - a), a + t1 * (b - a), o,
+                                                  found, area2, csum)
     area = 0.5 * area2
     normal = vec2(0.0)
     point = vec2(0.0)
