@@ -65,11 +65,9 @@ def test_scene_in_a_batch_equals_the_scene_alone(batch_run):
         assert_identical(got, states[s])
         for seg in range(SEGMENTS):
             assert alone_samples[seg][0] == samples[seg][s]
-    # the segment did something: grains landed and touch each other (how many touch at
-    # the end is chaotic: a rounding-level change of the geometry took one scene from 19
-    # grain-grain contacts to 7)
+    # the segment did something: grains landed and touch each other
     for st in states:
-        assert (st["contact_pairs"][:, 1] < 60).sum() >= 5  # grains landed on each other
+        assert (st["contact_pairs"][:, 1] < 60).sum() > 10  # grains landed on each other
         assert np.abs(st["vel"]).max() > 1e-3
     # and the two scenes differ
     assert not np.array_equal(states[0]["pos"], states[1]["pos"])
