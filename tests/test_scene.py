@@ -278,3 +278,11 @@ def test_extreme_positive_values_raise_scene_error_or_load(overrides):
         load_scene(None, overrides)
     except SceneError:
         pass
+
+
+def test_a_schedule_not_built_is_refused_not_ignored():
+    """``solver.schedule = 'grain'`` names the grain-parallel schedule, which is not built:
+    refused with its key, not silently run as the scene-serial one."""
+    refused(["solver.schedule=grain"], "solver.schedule", "'grain'", "not built yet")
+    refused(["solver.schedule=gpu"], "solver.schedule", "'gpu'", "must be one of")
+    assert load_scene(None, ["solver.schedule=scene"]).solver.schedule == "scene"
