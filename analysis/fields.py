@@ -37,6 +37,19 @@ def points_in_convex(poly: np.ndarray, pts: np.ndarray) -> np.ndarray:
     return np.all(cross >= 0.0, axis=1)
 
 
+def _stacked(outlines) -> np.ndarray:
+    """Outlines as one (N, V, 2) array; shorter polygons repeat their last vertex (a
+    zero-length edge constrains nothing in :func:`points_in_convex`'s test)."""
+    if isinstance(outlines, np.ndarray):
+        return outlines.reshape(-1, outlines.shape[-2], 2)
+    polys = [np.asarray(p, float) for p in outlines]
+    if not polys:
+        return np.zeros((0, 3, 2))
+    v = max(len(p) for p in polys)
+    return np.stack([np.concatenate([p, np.repeat(p[-1:], v - len(p), axis=0)])
+                     for p in polys])
+
+
 class MapGrid:
     """Running means of the two maps over the frames added."""
 
@@ -71,15 +84,28 @@ class MapGrid:
             np.add.at(self.coord_n, (iy, ix), 1)
             self.with_counts = True
         inside = np.zeros((self.ny * self.s, self.nx * self.s), dtype=bool)
-        for poly in outlines:
-            (x0, y0), (x1, y1) = poly.min(axis=0), poly.max(axis=0)
-            i0, i1 = np.searchsorted(self.gx, [x0, x1])
-            j0, j1 = np.searchsorted(self.gy, [y0, y1])
-            if i1 <= i0 or j1 <= j0:
-                continue
-            XX, YY = np.meshgrid(self.gx[i0:i1], self.gy[j0:j1])
-            pts = np.column_stack([XX.ravel(), YY.ravel()])
-            inside[j0:j1, i0:i1] |= points_in_convex(poly, pts).reshape(j1 - j0, i1 - i0)
+        polys = _stacked(outlines)  # (N, V, 2)
+        if len(polys):
+            lo, hi = polys.min(axis=1), polys.max(axis=1)  # (N, 2) bounding boxes
+            # grid points of each box: gx[i0:i1] x gy[j0:j1] (as np.searchsorted gives)
+            i0, i1 = np.searchsorted(self.gx, lo[:, 0]), np.searchsorted(self.gx, hi[:, 0])
+            j0, j1 = np.searchsorted(self.gy, lo[:, 1]), np.searchsorted(self.gy, hi[:, 1])
+            wi, wj = int(max((i1 - i0).max(), 0)), int(max((j1 - j0).max(), 0))
+            if wi > 0 and wj > 0:
+                # one window of wj x wi points a polygon, from its box's corner; the points
+                # beyond its own box are masked out
+                di, dj = np.meshgrid(np.arange(wi), np.arange(wj))
+                ii = i0[:, None] + di.ravel()[None, :]  # (N, W)
+                jj = j0[:, None] + dj.ravel()[None, :]
+                keep = (ii < i1[:, None]) & (jj < j1[:, None])
+                px = self.gx[np.minimum(ii, len(self.gx) - 1)]
+                py = self.gy[np.minimum(jj, len(self.gy) - 1)]
+                a = polys
+                e = np.roll(polys, -1, axis=1) - a  # (N, V, 2)
+                cross = (e[:, None, :, 0] * (py[:, :, None] - a[:, None, :, 1])
+                         - e[:, None, :, 1] * (px[:, :, None] - a[:, None, :, 0]))
+                hit = keep & np.all(cross >= 0.0, axis=2)
+                inside[jj[hit], ii[hit]] = True
         self.solid += inside.reshape(self.ny, self.s, self.nx, self.s).mean(axis=(1, 3))
         self.frames += 1
 
