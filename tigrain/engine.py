@@ -501,9 +501,9 @@ class Engine:
         V = ti.static(self.layout.n_vertices)
         W = ti.static(max(V, 4))  # the sleeper as a W-gon: one polygon call site if W == V
         for c in range(n_nbr + 4):
-            # Each geometry function has one call site in this loop (the code of an
-            # inlined, unrolled overlap is large: two copies on alternating branches ran
-            # at half the speed of one): the candidate picks the polygon or the wall, the
+            # Each geometry function has one call site in this loop (an inlined overlap
+            # is a lot of code, and the step ran faster with less of it:
+            # docs/performance.md): the candidate picks the polygon or the wall, the
             # calls follow.
             j = -1
             area = 0.0
