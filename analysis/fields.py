@@ -28,13 +28,13 @@ def default_cell(areas: np.ndarray) -> float:
 
 
 def points_in_convex(poly: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Which of ``pts`` (P, 2) lie inside the convex CCW polygon ``poly`` (V, 2)."""
+    """Which of ``pts`` (..., P, 2) lie inside the convex CCW polygon ``poly`` (..., V, 2);
+    leading axes broadcast (one polygon and its points a row)."""
     a = poly
-    b = np.roll(poly, -1, axis=0)
-    e = b - a  # (V, 2)
-    d = pts[:, None, :] - a[None, :, :]  # (P, V, 2)
-    cross = e[None, :, 0] * d[..., 1] - e[None, :, 1] * d[..., 0]
-    return np.all(cross >= 0.0, axis=1)
+    e = np.roll(poly, -1, axis=-2) - a  # (..., V, 2)
+    d = pts[..., :, None, :] - a[..., None, :, :]  # (..., P, V, 2)
+    cross = e[..., None, :, 0] * d[..., 1] - e[..., None, :, 1] * d[..., 0]
+    return np.all(cross >= 0.0, axis=-1)
 
 
 def _stacked(outlines) -> np.ndarray:
@@ -98,13 +98,9 @@ class MapGrid:
                 ii = i0[:, None] + di.ravel()[None, :]  # (N, W)
                 jj = j0[:, None] + dj.ravel()[None, :]
                 keep = (ii < i1[:, None]) & (jj < j1[:, None])
-                px = self.gx[np.minimum(ii, len(self.gx) - 1)]
-                py = self.gy[np.minimum(jj, len(self.gy) - 1)]
-                a = polys
-                e = np.roll(polys, -1, axis=1) - a  # (N, V, 2)
-                cross = (e[:, None, :, 0] * (py[:, :, None] - a[:, None, :, 1])
-                         - e[:, None, :, 1] * (px[:, :, None] - a[:, None, :, 0]))
-                hit = keep & np.all(cross >= 0.0, axis=2)
+                pts = np.stack([self.gx[np.minimum(ii, len(self.gx) - 1)],
+                                self.gy[np.minimum(jj, len(self.gy) - 1)]], axis=-1)
+                hit = keep & points_in_convex(polys, pts)
                 inside[jj[hit], ii[hit]] = True
         self.solid += inside.reshape(self.ny, self.s, self.nx, self.s).mean(axis=(1, 3))
         self.frames += 1
