@@ -125,3 +125,22 @@ def test_sleeper_is_placed_on_the_outline_not_only_the_vertices_under_it():
     assert outline_top(grain[None], 0.02) == -np.inf  # nothing under it
     beside = grain + [0.01, 0.0]
     assert outline_top(np.stack([grain, beside]), x_r) == pytest.approx(crossing, rel=1e-12)
+
+
+def test_triangles_carry_the_sleeper():
+    """Grains with fewer vertices than the sleeper's rectangle (the engine's second
+    polygon call site, ``W != V``): a bed of triangles deposits and carries the static
+    load ``F0 + m_s g`` on its sleeper contacts (normal forces, averaged over 200 steps)."""
+    from tigrain.engine import SLEEPER
+    from tigrain.scene import load_scene
+
+    sc = load_scene("assets/scenes/quick.toml", ["grains.vertices=3"])
+    sim = Simulation(sc)
+    sim.setup()
+    n = sc.grains.count
+    total, steps = 0.0, 200
+    for _ in range(steps):
+        sim.step(1)
+        snap = sim.snapshot(0)
+        total += snap.contact_fn[snap.contact_pairs[:, 1] == n + SLEEPER].sum()
+    assert total / steps == pytest.approx(sc.load.F0 + sc.sleeper.mass * G, rel=0.05)
