@@ -9,7 +9,9 @@ Cases (``--case``, default all):
   175-grain bed deposited under gravity (no sleeper) is tiled side by side ``N / 175``
   times (every other copy mirrored, so copies meet wall side to wall side and symmetry
   side to symmetry side) in a container as many times wider, and timed after a short
-  warm-up; one scene on one core, ``--grains`` sets the counts.
+  warm-up; one scene, ``--grains`` sets the counts, ``--threads`` the threads it runs on
+  (1: one core; the grain-parallel schedule, ``--set solver.schedule=grain``, spreads a
+  scene over them).
 * ``speed-error`` (record ``speed-error-defaults``): the shipped defaults' point of the
   speed-against-error study (``docs/performance.md``): ``--error-cycles`` load cycles of
   ``assets/scenes/quick.toml`` (40 grains, ``--set`` applies) from one deposited bed at the
@@ -59,6 +61,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="worker counts to measure (default 1 and 2)")
     p.add_argument("--grains", type=int, nargs="+", default=list(SCALE_GRAINS),
                    help="grain counts of the scale case (multiples of the bed's count)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="threads of the scale case's one process (default 1)")
     p.add_argument("--error-cycles", type=int, default=10,
                    help="load cycles of the speed-error case")
 
@@ -90,7 +94,8 @@ def settled_batch(scenes):
     if not path.exists():
         print(f"bench: depositing the bed once (cached in {path.parent})",
               file=sys.stderr, flush=True)
-        single = sims if n_scenes == 1 else Simulation([scene])
+        serial = scene_serial(scene)
+        single = sims if n_scenes == 1 and serial == scene else Simulation([serial])
         single.setup()
         path.parent.mkdir(parents=True, exist_ok=True)
         single.save_checkpoint(path)
@@ -101,13 +106,25 @@ def settled_batch(scenes):
     return sims, path
 
 
+def scene_serial(scene):
+    """``scene`` on the scene-serial schedule: the bench's beds are deposited on it (the
+    grain schedule's launch a stage would take far longer for 175 grains), whatever
+    schedule then times them."""
+    import dataclasses
+
+    return dataclasses.replace(scene, solver=dataclasses.replace(scene.solver,
+                                                                 schedule="scene"))
+
+
 def settled_cache_path(scene) -> Path:
     """Where the settled bed of ``scene`` is cached. The engine's state fields are part of
-    the key: a cache written by another version is never restored."""
+    the key: a cache written by another version is never restored. The schedule is not:
+    a bed is deposited on the scene-serial one (:func:`scene_serial`)."""
     from tigrain.engine import Engine
     from tigrain.scene import scene_to_toml
 
-    key = scene_to_toml(scene) + repr((Engine.STATE_VERSION, Engine.STATE_FIELDS))
+    key = scene_to_toml(scene_serial(scene)) + repr((Engine.STATE_VERSION,
+                                                     Engine.STATE_FIELDS))
     digest = hashlib.sha1(key.encode()).hexdigest()[:12]
     return cache_dir() / f"settled-{scene.name}-{digest}.npz"
 
@@ -152,7 +169,7 @@ def measure(case: str, scene_path: str, overrides: list[str], n_scenes: int, ste
         "integrator": scene.solver.integrator + (f"{scene.solver.gear_values}"
                                                  if scene.solver.integrator == "gear" else ""),
         "friction": scene.friction_on, "force_point": scene.contact.force_point,
-        "precision": scene.solver.precision,
+        "precision": scene.solver.precision, "schedule": sim.layout.schedule,
         "steps_per_s": statistics.median(rates), "steps_per_s_min": min(rates),
         "steps_per_s_max": max(rates),
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
@@ -225,7 +242,7 @@ def measure_scale(scene_path: str, overrides: list[str], n_grains: int, steps: i
         "case": f"scale-{n_grains}", "n_grains": n_grains, "n_scenes": 1, "dt": dt,
         "integrator": scene.solver.integrator, "friction": scene.friction_on,
         "force_point": scene.contact.force_point, "precision": scene.solver.precision,
-        "container_width": width * copies, "contacts": int(len(snap.contact_pairs)),
+        "schedule": sim.layout.schedule, "container_width": width * copies, "contacts": int(len(snap.contact_pairs)),
         "warm_up_s": warm,
         "steps_per_s": statistics.median(rates), "steps_per_s_min": min(rates),
         "steps_per_s_max": max(rates),
@@ -248,7 +265,8 @@ def run_case(case: str, workers: int, mode: str, a, n_grains: int | None = None)
     ctx = mp.get_context("spawn")
     queue = ctx.Queue()
     if case == "scale":
-        jobs = [(("scale", a.scene, a.overrides, n_grains, a.steps, a.repeats, a.dt), 1)]
+        jobs = [(("scale", a.scene, a.overrides, n_grains, a.steps, a.repeats, a.dt),
+                 a.threads)]
     elif mode == "processes":
         jobs = [((case, a.scene, a.overrides, 1, a.steps, a.repeats, a.dt), 1)] * workers
     else:
@@ -265,7 +283,7 @@ def run_case(case: str, workers: int, mode: str, a, n_grains: int | None = None)
     rec = dict(recs[0])
     per_scene = [r["steps_per_s"] for r in recs]
     scenes = [r["n_scenes"] for r in recs]
-    rec.update(workers=workers, mode=mode,
+    rec.update(workers=workers, mode=mode, threads=sum(j[1] for j in jobs),
                steps_per_s=statistics.median(per_scene),
                scene_steps_per_s=sum(v * n for v, n in zip(per_scene, scenes)),
                peak_rss_mb=sum(r["peak_rss_mb"] for r in recs))
@@ -280,8 +298,8 @@ def run_case(case: str, workers: int, mode: str, a, n_grains: int | None = None)
 def main(args: argparse.Namespace) -> int:
     from apps.cli import UserError
 
-    if args.steps < 1 or args.repeats < 1:
-        raise UserError("--steps and --repeats must be >= 1")
+    if args.steps < 1 or args.repeats < 1 or args.threads < 1:
+        raise UserError("--steps, --repeats and --threads must be >= 1")
     if args.error_cycles < 3:
         raise UserError("--error-cycles must be >= 3 (the log law's fit needs 3 cycles)")
     with _stdout_to_stderr():  # Taichi's banner: keep --json output clean

@@ -48,3 +48,17 @@ def test_speed_error_record_of_the_defaults(tmp_path):
     assert rec["reference_wall_s"] > rec["wall_s"]
     for key in ("settlement_error", "B_error", "permanent_error"):
         assert 0.0 <= rec[key] < 10.0, key  # finite, and not a different bed
+
+
+def test_scale_record_names_its_schedule_and_threads(tmp_path):
+    """Two copies of the small bed side by side on the grain-parallel schedule, two
+    threads: the record says so, and the tiled bed is in contact."""
+    (rec,) = bench(tmp_path, "--case", "scale", "--grains", "80", "--steps", "100",
+                   "--repeats", "2", "--threads", "2", "--scene", str(QUICK),
+                   "--set", "solver.schedule=grain")
+    assert KEYS <= rec.keys()
+    assert (rec["case"], rec["n_grains"], rec["schedule"], rec["threads"]) == (
+        "scale-80", 80, "grain", 2)
+    assert rec["contacts"] > 80  # a settled bed: more contacts than grains
+    assert rec["grain_steps_per_s_min"] <= rec["grain_steps_per_s"] <= rec[
+        "grain_steps_per_s_max"]

@@ -280,9 +280,9 @@ def test_extreme_positive_values_raise_scene_error_or_load(overrides):
         pass
 
 
-def test_a_schedule_not_built_is_refused_not_ignored():
-    """``solver.schedule = 'grain'`` names the grain-parallel schedule, which is not built:
-    refused with its key, not silently run as the scene-serial one."""
-    refused(["solver.schedule=grain"], "solver.schedule", "'grain'", "not built yet")
+def test_an_unknown_schedule_is_refused_not_ignored():
+    """``solver.schedule`` names one of the built schedules; anything else is refused with
+    its key, not silently run as another."""
     refused(["solver.schedule=gpu"], "solver.schedule", "'gpu'", "must be one of")
-    assert load_scene(None, ["solver.schedule=scene"]).solver.schedule == "scene"
+    for name in ("scene", "grain", "auto"):
+        assert load_scene(None, [f"solver.schedule={name}"]).solver.schedule == name

@@ -6,11 +6,19 @@ exist); every physical parameter (stiffness, friction, damping, load, frequency,
 step, geometry) is a run-time value in a per-scene field, so a batch of scenes that
 differ in them shares one compilation.
 
-Schedule (``shared/design/platform.md``): *scene-serial*. One launch advances every
-scene by a whole frame interval (thousands of steps); the top-level loop runs over
-scenes (one thread each) and everything inside is serial, so forces are accumulated in
-a fixed order without atomics and the result is deterministic and independent of the
-batch it runs in.
+Two schedules drive one set of physics functions (``Layout.schedule``):
+
+* *scene-serial* (``"scene"``): one launch advances every scene by a whole frame interval
+  (thousands of steps); the top-level loop runs over scenes (one thread each) and
+  everything inside is serial, so forces are accumulated in a fixed order without
+  atomics and the result is deterministic and independent of the batch it runs in. Small
+  scenes on a CPU need it: a launch costs more than a step (``shared/design/platform.md``).
+* *grain-parallel* (``"grain"``): a launch a stage of a step (predict, neighbour cells,
+  neighbour lists, contacts, correct, the scene's bodies), each a parallel loop over
+  (scene, grain). Contact forces are scattered onto both bodies with atomic adds, so the
+  order of a grain's force sum depends on the threads: results agree with the
+  scene-serial schedule to round-off, and round-off grows as a granular packing's
+  dynamics do. For large scenes and GPUs.
 
 Bodies and ids: grains ``0..N-1``; boundaries ``N + FLOOR`` (y = 0), ``N + WALL``
 (x = R), ``N + SYMMETRY`` (x = 0, frictionless), ``N + SLEEPER``. A contact is owned by
@@ -101,6 +109,14 @@ class Layout:
     openings: bool = True
     openings_capacity: int = 100000
     sample_capacity: int = 16
+    schedule: str = "scene"  # "scene" (scene-serial) or "grain" (grain-parallel)
+
+
+#: Per-step statistics a grain-parallel step gathers per scene (``Engine.step_stat``).
+STEP_STATS = ("contacts", "boundary_contacts", "permanent", "depth_max", "dissipated_viscous",
+              "dissipated_friction", "contact_residual")
+SS = {name: k for k, name in enumerate(STEP_STATS)}
+N_STEP_STATS = len(STEP_STATS)
 
 
 @ti.data_oriented
@@ -152,13 +168,18 @@ class Engine:
         self.acc = ti.field(ti.f64)  # (S, ACC_STRIDE): ACC_CHANNELS, then padding
         self.energy_acc = ti.field(ti.f64)  # (S, len(ENERGY_ACC))
         self.fail = ti.field(ti.i32)  # (S, 3): code, grain, other
+        self.fail_claim = ti.field(ti.i32)  # grain schedule: threads that tried to fail s
+        self.sample_steps = ti.field(ti.i32)  # grain schedule: steps of the current sample
+        self.step_on = ti.field(ti.i32)  # grain schedule: scene s takes the current step
+        self.step_stat = ti.field(f)  # (S, len(STEP_STATS)): the current step's sums
         self._pad = ti.Vector.field(8, ti.f64)  # a cache line between two scenes' structs
         scene = ti.root.dense(ti.i, S)
         scene.place(self.time, self.steps, self.sleeper_q, self.sleeper_v, self.sleeper_a,
                     self.sleeper_d3, self.sleeper_d4, self.sleeper_d5, self.sleeper_force,
                     self.rebuild, self.rebuilds, self.fail_step, self.fail_value,
-                    self.event_count)
+                    self.event_count, self.fail_claim, self.sample_steps, self.step_on)
         scene.dense(ti.j, ACC_STRIDE).place(self.acc)
+        scene.dense(ti.j, N_STEP_STATS).place(self.step_stat)
         scene.dense(ti.j, len(ENERGY_ACC)).place(self.energy_acc)
         scene.dense(ti.j, 3).place(self.fail)
         scene.place(self._pad)
@@ -282,55 +303,115 @@ class Engine:
 
     # -- neighbour list (cell grid, O(N)) -----------------------------------------------
     @ti.func
-    def build_neighbours(self, s):
+    def grain_cell(self, s, i):
+        """The cell grid's (column, row) of grain i's centroid (clamped to the grid)."""
         cell = self.param[s, Engine.P_CELL]
+        q = self.grain_q[s, i]
+        cx = ti.min(ti.max(int(ti.floor(q[0] / cell)), 0), self.layout.cells_x - 1)
+        cy = ti.min(ti.max(int(ti.floor(q[1] / cell)), 0), self.layout.cells_y - 1)
+        return cx, cy
+
+    @ti.func
+    def bin_grain(self, s, i):
+        """Put grain i in its cell (the cells were cleared) and keep its position.
+
+        Grain schedule: the cell's slot is taken with an atomic add, so the order of a
+        cell's items, hence of the neighbour lists, depends on the threads."""
+        cx, cy = self.grain_cell(s, i)
+        k = 0
+        if ti.static(self.layout.schedule == "grain"):
+            k = ti.atomic_add(self.cell_count[s, cx, cy], 1)
+        else:
+            k = self.cell_count[s, cx, cy]
+        if k < self.layout.cell_capacity:
+            self.cell_item[s, cx, cy, k] = i
+            if ti.static(self.layout.schedule != "grain"):
+                self.cell_count[s, cx, cy] = k + 1
+        else:
+            self.set_fail(s, FAIL_CELLS, i, k, 0.0)
+        q = self.grain_q[s, i]
+        self.grain_ref[s, i] = vec2(q[0], q[1])
+
+    @ti.func
+    def list_neighbours(self, s, i):
+        """Grain i's neighbour list: grains j > i of the 3 x 3 cells around it within the
+        two circumradii and the skin (each pair listed once, by its lower id)."""
+        skin = self.param[s, Engine.P_SKIN]
+        q = self.grain_q[s, i]
+        ci = vec2(q[0], q[1])
+        cx, cy = self.grain_cell(s, i)
+        n = 0
+        for dx, dy in ti.static(ti.ndrange((-1, 2), (-1, 2))):
+            x = cx + dx
+            y = cy + dy
+            if 0 <= x < self.layout.cells_x and 0 <= y < self.layout.cells_y:
+                # (an overfull cell has failed the run; its count may pass the capacity)
+                for m in range(ti.min(self.cell_count[s, x, y], self.layout.cell_capacity)):
+                    j = self.cell_item[s, x, y, m]
+                    if j > i:
+                        qj = self.grain_q[s, j]
+                        reach = self.grain_radius[s, i] + self.grain_radius[s, j] + skin
+                        if (vec2(qj[0], qj[1]) - ci).norm_sqr() < reach * reach:
+                            if n < self.layout.neighbours_per_grain:
+                                self.nbr[s, i, n] = j
+                                n += 1
+                            else:
+                                self.set_fail(s, FAIL_NEIGHBOURS, i, j, 0.0)
+        self.nbr_count[s, i] = n
+
+    @ti.func
+    def build_neighbours(self, s):
+        """Scene s's cell grid and neighbour lists, serially (the scene schedule)."""
         for cx, cy in ti.ndrange(self.layout.cells_x, self.layout.cells_y):
             self.cell_count[s, cx, cy] = 0
         for i in range(self.layout.n_grains):
-            q = self.grain_q[s, i]
-            cx = ti.min(ti.max(int(ti.floor(q[0] / cell)), 0), self.layout.cells_x - 1)
-            cy = ti.min(ti.max(int(ti.floor(q[1] / cell)), 0), self.layout.cells_y - 1)
-            k = self.cell_count[s, cx, cy]
-            if k < self.layout.cell_capacity:
-                self.cell_item[s, cx, cy, k] = i
-                self.cell_count[s, cx, cy] = k + 1
-            else:
-                self.set_fail(s, FAIL_CELLS, i, k, 0.0)
-            self.grain_ref[s, i] = vec2(q[0], q[1])
+            self.bin_grain(s, i)
         self.rebuild[s] = 0
-        skin = self.param[s, Engine.P_SKIN]
         for i in range(self.layout.n_grains):
-            q = self.grain_q[s, i]
-            ci = vec2(q[0], q[1])
-            cx = ti.min(ti.max(int(ti.floor(q[0] / cell)), 0), self.layout.cells_x - 1)
-            cy = ti.min(ti.max(int(ti.floor(q[1] / cell)), 0), self.layout.cells_y - 1)
-            n = 0
-            for dx, dy in ti.static(ti.ndrange((-1, 2), (-1, 2))):
-                x = cx + dx
-                y = cy + dy
-                if 0 <= x < self.layout.cells_x and 0 <= y < self.layout.cells_y:
-                    for m in range(self.cell_count[s, x, y]):
-                        j = self.cell_item[s, x, y, m]
-                        if j > i:
-                            qj = self.grain_q[s, j]
-                            reach = self.grain_radius[s, i] + self.grain_radius[s, j] + skin
-                            if (vec2(qj[0], qj[1]) - ci).norm_sqr() < reach * reach:
-                                if n < self.layout.neighbours_per_grain:
-                                    self.nbr[s, i, n] = j
-                                    n += 1
-                                else:
-                                    self.set_fail(s, FAIL_NEIGHBOURS, i, j, 0.0)
-            self.nbr_count[s, i] = n
+            self.list_neighbours(s, i)
         self.rebuilds[s] += 1
 
     @ti.func
     def set_fail(self, s, code, grain, other, value):
+        self.set_fail_at(s, code, grain, other, value, self.steps[s])
+
+    @ti.func
+    def set_fail_at(self, s, code, grain, other, value, step):
+        """Record scene s's first failure. Grain schedule: threads race for it, and the
+        first to take the claim writes the record (one failure, not a mix of two)."""
         if self.fail[s, 0] == 0:
-            self.fail[s, 0] = code
-            self.fail[s, 1] = grain
-            self.fail[s, 2] = other
-            self.fail_step[s] = self.steps[s]
-            self.fail_value[s] = value
+            first = True
+            if ti.static(self.layout.schedule == "grain"):
+                first = ti.atomic_add(self.fail_claim[s], 1) == 0
+            if first:
+                self.fail[s, 0] = code
+                self.fail[s, 1] = grain
+                self.fail[s, 2] = other
+                self.fail_step[s] = step
+                self.fail_value[s] = value
+
+    @ti.func
+    def add_grain_force(self, s, i, f):
+        """Add (fx, fy, torque) to grain i: a plain read-modify-write in the scene schedule
+        (one thread a scene, a fixed order), an atomic add in the grain schedule."""
+        if ti.static(self.layout.schedule == "grain"):
+            ti.atomic_add(self.grain_force[s, i], f)
+        else:
+            fi = self.grain_force[s, i]
+            self.grain_force[s, i] = fi + f
+
+    @ti.func
+    def add_sleeper_force(self, s, f):
+        """Add ``f`` (N, up) to the sleeper's contact force. Scene schedule: a plain
+        read-modify-write; ``+=`` on a field is an atomic add, which Taichi's IR optimiser
+        reordered against the per-step reset (launch-split dependent results with
+        advanced_optimization on). Grain schedule: an atomic add (the reset is in an
+        earlier launch)."""
+        if ti.static(self.layout.schedule == "grain"):
+            ti.atomic_add(self.sleeper_force[s], f)
+        else:
+            f_s = self.sleeper_force[s]
+            self.sleeper_force[s] = f_s + f
 
     # -- one contact: geometry -> law -> forces on both bodies -----------------------------
     @ti.func
@@ -347,7 +428,10 @@ class Engine:
         ``old_energy`` (energy layout only) its normal spring's stored work (J), overlap
         (m) and normal force (N) at the previous step; the contact is stored in slot
         ``nk`` of grain i. Returns the energy dissipated this
-        step (viscous, friction), J.
+        step (viscous, friction), J, and the force on i (fx, fy, torque). The scene
+        schedule adds that force to grain i here; the grain schedule sums grain i's
+        contacts in the caller and adds them once (one atomic add a grain, not a
+        contact).
         """
         N = ti.static(self.layout.n_grains)
         kn = self.param[s, Engine.P_KN]
@@ -388,20 +472,15 @@ class Engine:
         m_rock = 0.0  # rocking moment of the distributed normal dashpot, on i
         if f_n > 0.0:
             m_rock = gam_n * seg * seg / 12.0 * w_rel
-        fi = self.grain_force[s, i]
-        self.grain_force[s, i] = fi - vec3(force_j[0], force_j[1],
-                                           cross2(ri, force_j) - m_rock)
+        f_i = -vec3(force_j[0], force_j[1], cross2(ri, force_j) - m_rock)
+        if ti.static(self.layout.schedule != "grain"):
+            self.add_grain_force(s, i, f_i)
         if j < N:
             cj = vec2(self.grain_q[s, j][0], self.grain_q[s, j][1])
-            fj = self.grain_force[s, j]
-            self.grain_force[s, j] = fj + vec3(force_j[0], force_j[1],
-                                               cross2(point - cj, force_j) - m_rock)
+            self.add_grain_force(s, j, vec3(force_j[0], force_j[1],
+                                            cross2(point - cj, force_j) - m_rock))
         elif j == N + SLEEPER:
-            # a plain read-modify-write: `+=` on a field is an atomic add, which Taichi's
-            # IR optimiser reordered against the per-step reset (launch-split dependent
-            # results with advanced_optimization on)
-            f_s = self.sleeper_force[s]
-            self.sleeper_force[s] = f_s + force_j[1]
+            self.add_sleeper_force(s, force_j[1])
         # store the new slot (the caller has copied old slots out of the way)
         self.contact_other[s, i, nk] = j
         self.contact_age[s, i, nk] = age
@@ -444,7 +523,7 @@ class Engine:
                 if ti.static(self.layout.sliding != "capped") or slip == 0:
                     d_visc += gam_t * v_t * v_t * dt
                 d_fric = w_slip
-        return d_visc, d_fric
+        return d_visc, d_fric, f_i
 
     @ti.func
     def grain_contacts(self, s, i, dt, t_now):
@@ -495,6 +574,7 @@ class Engine:
         depth_max = 0.0
         e_visc = 0.0
         e_fric = 0.0
+        f_own = vec3(0.0)  # grain schedule: the force of i's own contacts on it
         mu = self.param[s, Engine.P_MU]
         # ---- candidate pairs: 0..nbr_count-1 neighbours, then the 4 boundaries ----------
         n_nbr = self.nbr_count[s, i]
@@ -585,9 +665,10 @@ class Engine:
                             if ti.static(self.layout.energy):
                                 old_energy = vec3(old_work[k, 0], old_work[k, 1],
                                                   old_work[k, 2])
-                    dv, df = self.apply_contact(s, i, j, normal, point + ci, depth, seg,
-                                                age_old, ut_old, old_energy, mu_c, m_red,
-                                                dt, nk)
+                    dv, df, f_i = self.apply_contact(s, i, j, normal, point + ci, depth,
+                                                     seg, age_old, ut_old, old_energy, mu_c,
+                                                     m_red, dt, nk)
+                    f_own += f_i
                     e_visc += dv
                     e_fric += df
                     age = self.contact_age[s, i, nk]
@@ -599,6 +680,8 @@ class Engine:
                         zb += 1
                     depth_max = ti.max(depth_max, depth)
                     nk += 1
+        if ti.static(self.layout.schedule == "grain"):
+            self.add_grain_force(s, i, f_own)
         self.contact_count[s, i] = nk
         for k in range(nk, n_old):
             self.contact_other[s, i, k] = -1
@@ -618,12 +701,19 @@ class Engine:
         if ti.static(self.layout.openings):
             for k in range(n_old if self.param[s, Engine.P_EVENTS_ON] > 0.0 else 0):
                 if old_used[k] == 0:
-                    e = self.event_count[s]
+                    # grain schedule: the slot is taken with an atomic add (the order of
+                    # one step's openings depends on the threads)
+                    e = 0
+                    if ti.static(self.layout.schedule == "grain"):
+                        e = ti.atomic_add(self.event_count[s], 1)
+                    else:
+                        e = self.event_count[s]
                     if e < self.layout.openings_capacity:
                         self.event_time[s, e] = t_now
                         self.event_point[s, e] = vec2(old_pt[k, 0], old_pt[k, 1])
                         self.event_pair[s, e] = ti.Vector([i, old_j[k]], dt=ti.i32)
-                        self.event_count[s] = e + 1
+                        if ti.static(self.layout.schedule != "grain"):
+                            self.event_count[s] = e + 1
                     else:
                         self.set_fail(s, FAIL_EVENTS, i, old_j[k], 0.0)
         return z, zb, zp, depth_max, e_visc, e_fric, e_res
@@ -631,24 +721,34 @@ class Engine:
     # -- integration of all bodies ---------------------------------------------------------
     @ti.func
     def predict(self, s, dt):
-        """Predictor of every body; also rotates the vertices and clears the forces."""
+        """Predictor of every body of scene s (the scene schedule)."""
         for i in range(self.layout.n_grains):
-            self.grain_force[s, i] = vec3(0.0)
-            if ti.static(self.layout.integrator == "gear"):
-                q, v, a, d3, d4, d5 = gear_predict(
-                    self.grain_q[s, i], self.grain_v[s, i], self.grain_a[s, i],
-                    self.grain_d3[s, i], self.read_d4(s, i), self.read_d5(s, i), dt)
-                self.grain_q[s, i] = q
-                self.grain_v[s, i] = v
-                self.grain_a[s, i] = a
-                self.grain_d3[s, i] = d3
-                self.write_d45(s, i, d4, d5)
-            else:
-                q, v = verlet_predict(self.grain_q[s, i], self.grain_v[s, i],
-                                      self.grain_a[s, i], dt)
-                self.grain_q[s, i] = q
-                self.grain_v[s, i] = v
-            self.rotate(s, i)
+            self.predict_grain(s, i, dt)
+        self.predict_sleeper(s, dt)
+
+    @ti.func
+    def predict_grain(self, s, i, dt):
+        """Predictor of grain i; also rotates its vertices and clears its force."""
+        self.grain_force[s, i] = vec3(0.0)
+        if ti.static(self.layout.integrator == "gear"):
+            q, v, a, d3, d4, d5 = gear_predict(
+                self.grain_q[s, i], self.grain_v[s, i], self.grain_a[s, i],
+                self.grain_d3[s, i], self.read_d4(s, i), self.read_d5(s, i), dt)
+            self.grain_q[s, i] = q
+            self.grain_v[s, i] = v
+            self.grain_a[s, i] = a
+            self.grain_d3[s, i] = d3
+            self.write_d45(s, i, d4, d5)
+        else:
+            q, v = verlet_predict(self.grain_q[s, i], self.grain_v[s, i],
+                                  self.grain_a[s, i], dt)
+            self.grain_q[s, i] = q
+            self.grain_v[s, i] = v
+        self.rotate(s, i)
+
+    @ti.func
+    def predict_sleeper(self, s, dt):
+        """Predictor of the sleeper; also clears its contact force."""
         self.sleeper_force[s] = 0.0
         if ti.static(self.layout.sleeper):
             if self.param[s, Engine.P_SLEEPER_ON] > 0.0:
@@ -691,35 +791,48 @@ class Engine:
 
     @ti.func
     def correct(self, s, dt, load):
-        """Accelerations from the accumulated forces, then the integrator's corrector."""
+        """Corrector of every body of scene s (the scene schedule)."""
+        for i in range(self.layout.n_grains):
+            self.correct_grain(s, i, dt)
+        self.correct_sleeper(s, dt, load)
+
+    @ti.func
+    def correct_grain(self, s, i, dt):
+        """Grain i's acceleration from its accumulated force, then the corrector; checks
+        the state and asks for a neighbour rebuild past half the skin."""
         g = vec2(self.param[s, Engine.P_GX], self.param[s, Engine.P_GY])
         half_skin2 = (0.5 * self.param[s, Engine.P_SKIN]) ** 2
-        for i in range(self.layout.n_grains):
-            f = self.grain_force[s, i]
-            m = self.grain_mass[s, i]
-            a_new = vec3(f[0] / m + g[0], f[1] / m + g[1], f[2] / self.grain_inertia[s, i])
-            if ti.static(self.layout.integrator == "gear"):
-                q, v, a, d3, d4, d5 = gear_correct(
-                    self.grain_q[s, i], self.grain_v[s, i], self.grain_a[s, i],
-                    self.grain_d3[s, i], self.read_d4(s, i), self.read_d5(s, i), a_new, dt,
-                    self.layout.gear_values)
-                self.grain_q[s, i] = q
-                self.grain_v[s, i] = v
-                self.grain_a[s, i] = a
-                self.grain_d3[s, i] = d3
-                self.write_d45(s, i, d4, d5)
-            else:
-                self.grain_v[s, i] = verlet_correct(self.grain_v[s, i], self.grain_a[s, i],
-                                                    a_new, dt)
-                self.grain_a[s, i] = a_new
-            self.check_grain(s, i)
-            q = self.grain_q[s, i]
-            if (vec2(q[0], q[1]) - self.grain_ref[s, i]).norm_sqr() > half_skin2:
-                self.rebuild[s] = 1
+        f = self.grain_force[s, i]
+        m = self.grain_mass[s, i]
+        a_new = vec3(f[0] / m + g[0], f[1] / m + g[1], f[2] / self.grain_inertia[s, i])
+        if ti.static(self.layout.integrator == "gear"):
+            q, v, a, d3, d4, d5 = gear_correct(
+                self.grain_q[s, i], self.grain_v[s, i], self.grain_a[s, i],
+                self.grain_d3[s, i], self.read_d4(s, i), self.read_d5(s, i), a_new, dt,
+                self.layout.gear_values)
+            self.grain_q[s, i] = q
+            self.grain_v[s, i] = v
+            self.grain_a[s, i] = a
+            self.grain_d3[s, i] = d3
+            self.write_d45(s, i, d4, d5)
+        else:
+            self.grain_v[s, i] = verlet_correct(self.grain_v[s, i], self.grain_a[s, i],
+                                                a_new, dt)
+            self.grain_a[s, i] = a_new
+        self.check_grain(s, i)
+        q = self.grain_q[s, i]
+        if (vec2(q[0], q[1]) - self.grain_ref[s, i]).norm_sqr() > half_skin2:
+            self.rebuild[s] = 1  # (grain schedule: every writer writes 1)
+
+    @ti.func
+    def correct_sleeper(self, s, dt, load):
+        """The sleeper's acceleration from its contact force, the load and gravity, then
+        the corrector."""
         if ti.static(self.layout.sleeper):
             if self.param[s, Engine.P_SLEEPER_ON] > 0.0:
+                g_y = self.param[s, Engine.P_GY]
                 ms = self.param[s, Engine.P_SLEEPER_MASS]
-                a_s = vec3(0.0, (self.sleeper_force[s] - load) / ms + g[1], 0.0)
+                a_s = vec3(0.0, (self.sleeper_force[s] - load) / ms + g_y, 0.0)
                 if ti.static(self.layout.integrator == "gear"):
                     q, v, a, d3, d4, d5 = gear_correct(
                         self.sleeper_q[s], self.sleeper_v[s], self.sleeper_a[s],
@@ -764,7 +877,7 @@ class Engine:
 
     @ti.func
     def one_step(self, s, dt):
-        """Advance scene s by one step; returns per-step measurements."""
+        """Advance scene s by one step (the scene schedule); returns per-step measurements."""
         t = self.time[s]
         self.predict(s, dt)
         if self.rebuild[s] != 0:
@@ -789,13 +902,24 @@ class Engine:
             e_visc += evi
             e_fric += efi
             e_res += eri
-        load = self.load_force(s, t_new)
-        v_s_before = self.sleeper_v_y(s)
-        self.correct(s, dt, load)
-        self.time[s] = t_new
-        self.steps[s] += 1
+        self.finish_step(s, dt, t_new, e_visc, e_fric, e_res)
         if depth_max > self.param[s, Engine.P_MAX_DEPTH]:
             self.set_fail(s, FAIL_OVERLAP, deepest, -1, depth_max)
+        return z, zb, zp, depth_max
+
+    @ti.func
+    def finish_step(self, s, dt, t_new, e_visc, e_fric, e_res):
+        """The end of scene s's step once the grains are corrected (the scene schedule
+        corrects them here, the grain schedule in its own launch): the sleeper's
+        corrector under the load at ``t_new``, the clock, the energy exchanges."""
+        load = self.load_force(s, t_new)
+        v_s_before = self.sleeper_v_y(s)
+        if ti.static(self.layout.schedule == "grain"):
+            self.correct_sleeper(s, dt, load)
+        else:
+            self.correct(s, dt, load)
+        self.time[s] = t_new
+        self.steps[s] += 1
         if ti.static(self.layout.energy):
             v_s = 0.5 * (v_s_before + self.sleeper_v_y(s))
             ms = self.param[s, Engine.P_SLEEPER_MASS]
@@ -806,7 +930,6 @@ class Engine:
             self.energy_acc[s, EA["dissipated_viscous"]] += e_visc
             self.energy_acc[s, EA["dissipated_friction"]] += e_fric
             self.energy_acc[s, EA["contact_residual"]] += e_res
-        return z, zb, zp, depth_max
 
     @ti.func
     def potential(self, s):
@@ -853,6 +976,46 @@ class Engine:
     # kernels (schedules)
     # ==================================================================================
     @ti.func
+    def accumulate_step(self, s, dt, z, zp):
+        """Scene s's cycle integrals and peaks after a step (``ACC_CHANNELS``)."""
+        a_s = self.sleeper_a_y(s)
+        self.acc[s, AC["int_y"]] += self.sleeper_q_y(s) * dt
+        self.acc[s, AC["int_permanent"]] += zp * dt
+        self.acc[s, AC["int_contacts"]] += z * dt
+        self.acc[s, AC["peak_abs_a"]] = ti.max(self.acc[s, AC["peak_abs_a"]], ti.abs(a_s))
+        self.acc[s, AC["peak_a"]] = ti.max(self.acc[s, AC["peak_a"]], a_s)
+        self.acc[s, AC["min_a"]] = ti.min(self.acc[s, AC["min_a"]], a_s)
+        self.acc[s, AC["elapsed"]] += dt
+        wt = self.param[s, Engine.P_OMEGA] * self.time[s]
+        self.acc[s, AC["int_a_sin"]] += a_s * ti.sin(wt) * dt
+        self.acc[s, AC["int_a_cos"]] += a_s * ti.cos(wt) * dt
+
+    @ti.func
+    def write_sample(self, s, k, z, zb, zp, depth):
+        """Sample k of scene s (``SAMPLE_CHANNELS``); z, zb, zp and depth are the last
+        step's contact counts and deepest overlap."""
+        ke, vmax = self.kinetic(s)
+        self.sample_buf[s, k, CH["time"]] = self.time[s]
+        self.sample_buf[s, k, CH["sleeper_y"]] = self.sleeper_q_y(s)
+        self.sample_buf[s, k, CH["sleeper_v"]] = self.sleeper_v_y(s)
+        self.sample_buf[s, k, CH["sleeper_a"]] = self.sleeper_a_y(s)
+        self.sample_buf[s, k, CH["force"]] = self.load_force(s, self.time[s])
+        self.sample_buf[s, k, CH["contacts"]] = z
+        self.sample_buf[s, k, CH["boundary_contacts"]] = zb
+        self.sample_buf[s, k, CH["permanent"]] = zp
+        self.sample_buf[s, k, CH["kinetic"]] = ke
+        self.sample_buf[s, k, CH["v_max"]] = vmax
+        self.sample_buf[s, k, CH["depth_max"]] = depth
+        if ti.static(self.layout.energy):
+            for e in ti.static(range(len(ENERGY_ACC))):
+                self.sample_buf[s, k, CH[ENERGY_ACC[e]]] = self.energy_acc[s, e]
+            self.sample_buf[s, k, CH["potential"]] = self.potential(s)
+            self.sample_buf[s, k, CH["elastic"]] = self.elastic(s)
+            v_s = self.sleeper_v_y(s)
+            self.sample_buf[s, k, CH["sleeper_kinetic"]] = (
+                0.5 * self.param[s, Engine.P_SLEEPER_MASS] * v_s * v_s)
+
+    @ti.func
     def advance_scene(self, s, n_samples, n_steps):
         """Advance scene s by ``n_samples`` samples of ``n_steps`` steps each."""
         dt = self.param[s, Engine.P_DT]
@@ -864,42 +1027,20 @@ class Engine:
             for _ in range(n_steps):
                 if self.fail[s, 0] == 0:
                     z, zb, zp, depth = self.one_step(s, dt)
-                    a_s = self.sleeper_a_y(s)
-                    self.acc[s, AC["int_y"]] += self.sleeper_q_y(s) * dt
-                    self.acc[s, AC["int_permanent"]] += zp * dt
-                    self.acc[s, AC["int_contacts"]] += z * dt
-                    self.acc[s, AC["peak_abs_a"]] = ti.max(self.acc[s, AC["peak_abs_a"]],
-                                                          ti.abs(a_s))
-                    self.acc[s, AC["peak_a"]] = ti.max(self.acc[s, AC["peak_a"]], a_s)
-                    self.acc[s, AC["min_a"]] = ti.min(self.acc[s, AC["min_a"]], a_s)
-                    self.acc[s, AC["elapsed"]] += dt
-                    wt = self.param[s, Engine.P_OMEGA] * self.time[s]
-                    self.acc[s, AC["int_a_sin"]] += a_s * ti.sin(wt) * dt
-                    self.acc[s, AC["int_a_cos"]] += a_s * ti.cos(wt) * dt
-            ke, vmax = self.kinetic(s)
-            self.sample_buf[s, k, CH["time"]] = self.time[s]
-            self.sample_buf[s, k, CH["sleeper_y"]] = self.sleeper_q_y(s)
-            self.sample_buf[s, k, CH["sleeper_v"]] = self.sleeper_v_y(s)
-            self.sample_buf[s, k, CH["sleeper_a"]] = self.sleeper_a_y(s)
-            self.sample_buf[s, k, CH["force"]] = self.load_force(s, self.time[s])
-            self.sample_buf[s, k, CH["contacts"]] = z
-            self.sample_buf[s, k, CH["boundary_contacts"]] = zb
-            self.sample_buf[s, k, CH["permanent"]] = zp
-            self.sample_buf[s, k, CH["kinetic"]] = ke
-            self.sample_buf[s, k, CH["v_max"]] = vmax
-            self.sample_buf[s, k, CH["depth_max"]] = depth
-            if ti.static(self.layout.energy):
-                for e in ti.static(range(len(ENERGY_ACC))):
-                    self.sample_buf[s, k, CH[ENERGY_ACC[e]]] = self.energy_acc[s, e]
-                self.sample_buf[s, k, CH["potential"]] = self.potential(s)
-                self.sample_buf[s, k, CH["elastic"]] = self.elastic(s)
-                v_s = self.sleeper_v_y(s)
-                self.sample_buf[s, k, CH["sleeper_kinetic"]] = (
-                    0.5 * self.param[s, Engine.P_SLEEPER_MASS] * v_s * v_s)
+                    self.accumulate_step(s, dt, z, zp)
+            self.write_sample(s, k, z, zb, zp, depth)
+
+    def advance(self, n_samples: int, steps_per_sample: np.ndarray) -> None:
+        """Advance every scene by ``n_samples`` samples of ``steps_per_sample[s]`` steps
+        (int32, one a scene; 0 leaves a scene as it is) with the layout's schedule."""
+        if self.layout.schedule == "grain":
+            self.advance_grains(n_samples, steps_per_sample)
+        else:
+            self.advance_scenes(n_samples, steps_per_sample)
 
     @ti.kernel
-    def advance(self, n_samples: ti.i32, steps_per_sample: ti.types.ndarray(dtype=ti.i32,
-                                                                             ndim=1)):
+    def advance_scenes(self, n_samples: ti.i32,
+                       steps_per_sample: ti.types.ndarray(dtype=ti.i32, ndim=1)):
         """Scene-serial schedule: each scene advances ``n_samples`` sample intervals.
 
         One task a scene. The CPU backend runs a top-level loop of fewer than about 1024
@@ -912,6 +1053,122 @@ class Engine:
             if t % SCENE_PAD == 0:
                 s = t // SCENE_PAD
                 self.advance_scene(s, n_samples, steps_per_sample[s])
+
+    # -- the grain-parallel schedule: a launch a stage ------------------------------------
+    def advance_grains(self, n_samples: int, steps_per_sample: np.ndarray) -> None:
+        """Grain-parallel schedule: seven launches a step, each a parallel loop over
+        (scene, grain) or (scene, cell), then one a sample. A scene with fewer steps
+        than the longest sits out the rest of the sample; a failed scene stops."""
+        steps = np.asarray(steps_per_sample, dtype=np.int32)
+        self.set_sample_steps(steps)
+        top = int(steps.max()) if steps.size else 0
+        for k in range(n_samples):
+            self.clear_step_stats()
+            for m in range(top):
+                self.stage_predict(m)
+                self.stage_clear_cells()
+                self.stage_bin()
+                self.stage_list()
+                self.stage_contacts()
+                self.stage_correct()
+                self.stage_finish()
+            self.stage_sample(k)
+
+    @ti.kernel
+    def set_sample_steps(self, steps: ti.types.ndarray(dtype=ti.i32, ndim=1)):
+        for s in range(self.layout.n_scenes):
+            self.sample_steps[s] = steps[s]
+
+    @ti.kernel
+    def clear_step_stats(self):
+        for s, c in ti.ndrange(self.layout.n_scenes, N_STEP_STATS):
+            self.step_stat[s, c] = 0.0
+
+    @ti.kernel
+    def stage_predict(self, m: ti.i32):
+        """Which scenes take step m, then the predictor of their bodies."""
+        for s, i in ti.ndrange(self.layout.n_scenes, self.layout.n_grains):
+            on = 0
+            if self.fail[s, 0] == 0 and m < self.sample_steps[s]:
+                on = 1
+            if on == 1:
+                dt = self.param[s, Engine.P_DT]
+                self.predict_grain(s, i, dt)
+                if i == 0:
+                    self.predict_sleeper(s, dt)
+                    for c in ti.static(range(N_STEP_STATS)):
+                        self.step_stat[s, c] = 0.0
+            if i == 0:
+                self.step_on[s] = on
+
+    @ti.kernel
+    def stage_clear_cells(self):
+        for s, cx, cy in ti.ndrange(self.layout.n_scenes, self.layout.cells_x,
+                                    self.layout.cells_y):
+            if self.step_on[s] == 1 and self.rebuild[s] != 0:
+                self.cell_count[s, cx, cy] = 0
+
+    @ti.kernel
+    def stage_bin(self):
+        for s, i in ti.ndrange(self.layout.n_scenes, self.layout.n_grains):
+            if self.step_on[s] == 1 and self.rebuild[s] != 0:
+                self.bin_grain(s, i)
+
+    @ti.kernel
+    def stage_list(self):
+        for s, i in ti.ndrange(self.layout.n_scenes, self.layout.n_grains):
+            if self.step_on[s] == 1 and self.rebuild[s] != 0:
+                self.list_neighbours(s, i)
+
+    @ti.kernel
+    def stage_contacts(self):
+        """Every grain's owned contacts; the scene's sums of the step gathered with atomic
+        adds (integer counts and maxima are exact; energy sums are order-dependent)."""
+        for s, i in ti.ndrange(self.layout.n_scenes, self.layout.n_grains):
+            if self.step_on[s] == 1:
+                if i == 0 and self.rebuild[s] != 0:  # the lists were rebuilt this step
+                    self.rebuild[s] = 0
+                    self.rebuilds[s] += 1
+                dt = self.param[s, Engine.P_DT]
+                z, zb, zp, dmi, evi, efi, eri = self.grain_contacts(s, i, dt,
+                                                                     self.time[s] + dt)
+                ti.atomic_add(self.step_stat[s, SS["contacts"]], z)
+                ti.atomic_add(self.step_stat[s, SS["boundary_contacts"]], zb)
+                ti.atomic_add(self.step_stat[s, SS["permanent"]], zp)
+                ti.atomic_max(self.step_stat[s, SS["depth_max"]], dmi)
+                if ti.static(self.layout.energy):
+                    ti.atomic_add(self.step_stat[s, SS["dissipated_viscous"]], evi)
+                    ti.atomic_add(self.step_stat[s, SS["dissipated_friction"]], efi)
+                    ti.atomic_add(self.step_stat[s, SS["contact_residual"]], eri)
+                if dmi > self.param[s, Engine.P_MAX_DEPTH]:
+                    # a grain past the limit (the scene schedule names the deepest one)
+                    self.set_fail_at(s, FAIL_OVERLAP, i, -1, dmi, self.steps[s] + 1)
+
+    @ti.kernel
+    def stage_correct(self):
+        for s, i in ti.ndrange(self.layout.n_scenes, self.layout.n_grains):
+            if self.step_on[s] == 1:
+                self.correct_grain(s, i, self.param[s, Engine.P_DT])
+
+    @ti.kernel
+    def stage_finish(self):
+        for s in range(self.layout.n_scenes):
+            if self.step_on[s] == 1:
+                dt = self.param[s, Engine.P_DT]
+                self.finish_step(s, dt, self.time[s] + dt,
+                                 self.step_stat[s, SS["dissipated_viscous"]],
+                                 self.step_stat[s, SS["dissipated_friction"]],
+                                 self.step_stat[s, SS["contact_residual"]])
+                self.accumulate_step(s, dt, int(self.step_stat[s, SS["contacts"]]),
+                                     int(self.step_stat[s, SS["permanent"]]))
+
+    @ti.kernel
+    def stage_sample(self, k: ti.i32):
+        for s in range(self.layout.n_scenes):
+            self.write_sample(s, k, int(self.step_stat[s, SS["contacts"]]),
+                              int(self.step_stat[s, SS["boundary_contacts"]]),
+                              int(self.step_stat[s, SS["permanent"]]),
+                              self.step_stat[s, SS["depth_max"]])
 
     @ti.kernel
     def prepare(self):

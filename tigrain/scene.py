@@ -61,13 +61,6 @@ def in_range(lo, hi):
     return check
 
 
-def _schedule(v):
-    if v == "grain":
-        return ("names the grain-parallel schedule (parallel over grains, a launch a stage), "
-                "which is not built yet: use 'scene' or 'auto'")
-    return one_of("auto", "scene")(v)
-
-
 @dataclass(frozen=True)
 class Grains:
     count: int = _f(175, compile=True, doc="number of grains", check=positive)
@@ -149,9 +142,10 @@ class Solver:
     precision: str = _f("f64", compile=True, doc="'f64' or 'f32'", check=one_of("f64", "f32"))
     arch: str = _f("cpu", compile=True, doc="'cpu' or 'cuda'", check=one_of("cpu", "cuda"))
     schedule: str = _f("auto", compile=True,
-                       doc="'scene' (one thread a scene, many steps a launch; the only "
-                           "schedule built so far) or 'auto' (the same)",
-                       check=_schedule)
+                       doc="'scene' (one thread a scene, many steps a launch: small scenes "
+                           "on a CPU), 'grain' (parallel over grains, a launch a stage: "
+                           "large scenes, GPUs) or 'auto' (grain on cuda, else scene)",
+                       check=one_of("auto", "scene", "grain"))
     skin: float = _f(0.2, doc="neighbour-list skin, fraction of r_max", check=positive)
     contacts_per_grain: int = _f(16, compile=True, doc="contact slots per grain",
                                  check=in_range(4, 64))

@@ -157,9 +157,19 @@ def layout_for(scenes: list[Scene]) -> Layout:
         force_point=first.contact.force_point,
         sleeper=first.sleeper.enabled, energy=rec.energy, openings=rec.openings,
         openings_capacity=rec.openings_capacity,
+        schedule=schedule_for(first.solver.schedule, first.solver.arch),
         sample_capacity=max(max(s.record.samples_per_cycle // s.record.frames_per_cycle
                                 for s in scenes), 1),
     )
+
+
+def schedule_for(schedule: str, arch: str) -> str:
+    """The schedule a ``solver.schedule`` setting resolves to: ``auto`` is the
+    grain-parallel schedule on a GPU and the scene-serial one on a CPU, where it is the
+    faster up to the largest scenes measured (docs/performance.md, "Two schedules")."""
+    if schedule == "auto":
+        return "grain" if arch == "cuda" else "scene"
+    return schedule
 
 
 _ENGINES: dict = {}
@@ -169,10 +179,11 @@ def engine_for(layout: Layout, arch: str, precision: str) -> Engine:
     """One Engine per layout and process (compiling is the expensive part).
 
     On the CPU the scene-serial schedule runs one thread a scene, so the thread pool is
-    capped at the batch size (idle pool threads of two processes fight for the cores).
+    capped at the batch size (idle pool threads of two processes fight for the cores);
+    the grain-parallel schedule takes every core.
     """
     threads = None
-    if arch == "cpu" and not runtime.initialised():
+    if arch == "cpu" and not runtime.initialised() and layout.schedule == "scene":
         threads = min(layout.n_scenes, os.cpu_count() or 1)
     runtime.init(arch=arch, precision=precision, threads=threads, once=True)
     if layout not in _ENGINES:
@@ -242,6 +253,7 @@ class Simulation:
         e.time.from_numpy(np.zeros(S))
         e.steps.fill(0)
         e.fail.fill(0)
+        e.fail_claim.fill(0)
         e.event_count.fill(0)
         e.energy_acc.fill(0.0)
         e.rebuild.fill(1)
