@@ -20,7 +20,9 @@ Cases (``--case``, default all):
   contacts against the reference (``apps/speed_error.py``).
 
 Each case runs for one scene on one core and for two workers on two cores, both as two
-worker processes (one thread each) and as two batched scenes in one engine (two threads).
+worker processes (one thread each) and as two batched scenes in one engine (two threads);
+``--workers`` and ``--mode`` choose others (``benchmarks/gpu.sh``: 1,024 batched scenes on
+a GPU).
 Every figure is the median of ``--repeats`` timed segments of ``--steps`` steps, with the
 min and max beside it. The settled bed is deposited once and cached as a checkpoint
 (``$TIGRAIN_CACHE``, default ``~/.cache/tigrain``).
@@ -61,6 +63,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="worker counts to measure (default 1 and 2)")
     p.add_argument("--grains", type=int, nargs="+", default=list(SCALE_GRAINS),
                    help="grain counts of the scale case (multiples of the bed's count)")
+    p.add_argument("--mode", choices=("processes", "batched"), action="append",
+                   help="for --workers above 1: worker processes, one scene each, or one "
+                        "process of that many batched scenes (default both)")
     p.add_argument("--threads", type=int, default=1,
                    help="threads of the scale case's one process (default 1)")
     p.add_argument("--error-cycles", type=int, default=10,
@@ -106,25 +111,27 @@ def settled_batch(scenes):
     return sims, path
 
 
-def scene_serial(scene):
-    """``scene`` on the scene-serial schedule: the bench's beds are deposited on it (the
-    grain schedule's launch a stage would take far longer for 175 grains), whatever
-    schedule then times them."""
+def scene_serial(scene, arch: str | None = None):
+    """``scene`` on the scene-serial schedule (and on ``arch``, if given): the bench's
+    beds are deposited on it (the grain schedule's launch a stage would take far longer
+    for 175 grains), whatever schedule then times them."""
     import dataclasses
 
-    return dataclasses.replace(scene, solver=dataclasses.replace(scene.solver,
-                                                                 schedule="scene"))
+    solver = dataclasses.replace(scene.solver, schedule="scene",
+                                 arch=arch or scene.solver.arch)
+    return dataclasses.replace(scene, solver=solver)
 
 
 def settled_cache_path(scene) -> Path:
     """Where the settled bed of ``scene`` is cached. The engine's state fields are part of
-    the key: a cache written by another version is never restored. The schedule is not:
-    a bed is deposited on the scene-serial one (:func:`scene_serial`)."""
+    the key: a cache written by another version is never restored. The schedule and the
+    arch are not: a bed is deposited on the scene-serial schedule (:func:`scene_serial`),
+    and a bed deposited on a CPU serves a GPU run (copy ``$TIGRAIN_CACHE`` over)."""
     from tigrain.engine import Engine
     from tigrain.scene import scene_to_toml
 
-    key = scene_to_toml(scene_serial(scene)) + repr((Engine.STATE_VERSION,
-                                                     Engine.STATE_FIELDS))
+    key = scene_to_toml(scene_serial(scene, "cpu")) + repr((Engine.STATE_VERSION,
+                                                            Engine.STATE_FIELDS))
     digest = hashlib.sha1(key.encode()).hexdigest()[:12]
     return cache_dir() / f"settled-{scene.name}-{digest}.npz"
 
@@ -148,6 +155,7 @@ def _replicate(sim, single_path: Path) -> None:
 def measure(case: str, scene_path: str, overrides: list[str], n_scenes: int, steps: int,
             repeats: int, dt: float) -> dict:
     """Time one case in this process; returns a record."""
+    from tigrain import runtime
     from tigrain.engine import Engine
 
     scene, sim = settled_simulation(scene_path, overrides, n_scenes)
@@ -172,6 +180,7 @@ def measure(case: str, scene_path: str, overrides: list[str], n_scenes: int, ste
         "precision": scene.solver.precision, "schedule": sim.layout.schedule,
         "steps_per_s": statistics.median(rates), "steps_per_s_min": min(rates),
         "steps_per_s_max": max(rates),
+        "arch": runtime.arch_in_use(),
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
     }
 
@@ -209,6 +218,7 @@ def _param_index(name: str) -> int:
 def measure_scale(scene_path: str, overrides: list[str], n_grains: int, steps: int,
                   repeats: int, dt: float) -> dict:
     """Time one scene of ``n_grains`` grains tiled from the settled bed (the scale case)."""
+    from tigrain import runtime
     from tigrain.scene import load_scene
     from tigrain.simulation import Simulation
 
@@ -246,6 +256,7 @@ def measure_scale(scene_path: str, overrides: list[str], n_grains: int, steps: i
         "warm_up_s": warm,
         "steps_per_s": statistics.median(rates), "steps_per_s_min": min(rates),
         "steps_per_s_max": max(rates),
+        "arch": runtime.arch_in_use(),
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
     }
 
@@ -331,7 +342,7 @@ def main(args: argparse.Namespace) -> int:
                           f"contacts, rss {rec['peak_rss_mb']:.0f} MB", flush=True)
             continue
         for w in workers:
-            modes = ["single"] if w == 1 else ["processes", "batched"]
+            modes = ["single"] if w == 1 else (args.mode or ["processes", "batched"])
             for mode in modes:
                 settled_simulation_cache_only(args)
                 rec = run_case(case, w, mode, args)

@@ -57,8 +57,8 @@ def test_scale_record_names_its_schedule_and_threads(tmp_path):
                    "--repeats", "2", "--threads", "2", "--scene", str(QUICK),
                    "--set", "solver.schedule=grain")
     assert KEYS <= rec.keys()
-    assert (rec["case"], rec["n_grains"], rec["schedule"], rec["threads"]) == (
-        "scale-80", 80, "grain", 2)
+    assert (rec["case"], rec["n_grains"], rec["schedule"], rec["threads"], rec["arch"]) == (
+        "scale-80", 80, "grain", 2, "x64")
     assert rec["contacts"] > 80  # a settled bed: more contacts than grains
     assert rec["grain_steps_per_s_min"] <= rec["grain_steps_per_s"] <= rec[
         "grain_steps_per_s_max"]

@@ -51,3 +51,11 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
 
 def initialised() -> bool:
     return bool(_state)
+
+
+def arch_in_use() -> str:
+    """The backend Taichi runs on ('x64', 'cuda', ...): asking for ``cuda`` on a machine
+    without one falls back to the CPU with a warning, and a measurement must say so."""
+    import taichi.lang.impl as impl
+
+    return str(impl.current_cfg().arch).split(".")[-1]
