@@ -1184,6 +1184,31 @@ class Engine:
         for s in range(self.layout.n_scenes):
             out[s] = self.elastic(s)
 
+    @ti.kernel
+    def copy_openings(self, s: ti.i32, n: ti.i32, t: ti.types.ndarray(dtype=ti.f64, ndim=1),
+                      point: ti.types.ndarray(ndim=2),
+                      pair: ti.types.ndarray(dtype=ti.i32, ndim=2)):
+        """The first ``n`` openings of scene s into (n,), (n, 2) and (n, 2) arrays: a
+        frame's few events, not the buffers' whole capacity (MB a frame)."""
+        for k in range(n):
+            t[k] = self.event_time[s, k]
+            p = self.event_point[s, k]
+            point[k, 0] = p[0]
+            point[k, 1] = p[1]
+            q = self.event_pair[s, k]
+            pair[k, 0] = q[0]
+            pair[k, 1] = q[1]
+
+    @ti.kernel
+    def first_failed_scene(self) -> ti.i32:
+        """The lowest index of a scene that has failed, or -1 (one launch, no copy)."""
+        first = -1
+        ti.loop_config(serialize=True)
+        for s in range(self.layout.n_scenes):
+            if first < 0 and self.fail[s, 0] != 0:
+                first = s
+        return first
+
     # ==================================================================================
     # host side
     # ==================================================================================

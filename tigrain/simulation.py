@@ -463,11 +463,10 @@ class Simulation:
         return self.engine.sample_buf.to_numpy()[:, :n_samples]
 
     def _raise_failures(self) -> None:
-        fail = self.engine.fail.to_numpy()
-        if not fail[:, 0].any():
+        s = self.engine.first_failed_scene()
+        if s < 0:
             return
-        s = int(np.flatnonzero(fail[:, 0])[0])
-        code, grain, other = (int(v) for v in fail[s])
+        code, grain, other = (int(v) for v in self.engine.fail.to_numpy()[s])
         step = int(self.engine.fail_step.to_numpy()[s])
         value = float(self.engine.fail_value.to_numpy()[s])
         what, cause = FAILURES[code]
@@ -694,14 +693,15 @@ class Simulation:
         counts = e.event_count.to_numpy()
         if not counts.any():
             return
-        t = e.event_time.to_numpy()
-        p = e.event_point.to_numpy()
-        pair = e.event_pair.to_numpy()
-        for s, n in enumerate(counts):
+        real = np.float64 if self.scenes[0].solver.precision == "f64" else np.float32
+        for s, n in enumerate(np.minimum(counts, self.layout.openings_capacity)):
             if n:
-                order = np.argsort(t[s, :n], kind="stable")
-                self.observer.on_openings(s, t[s, :n][order], p[s, :n][order],
-                                          pair[s, :n][order])
+                t = np.empty(n)
+                p = np.empty((n, 2), dtype=real)
+                pair = np.empty((n, 2), dtype=np.int32)
+                e.copy_openings(s, int(n), t, p, pair)
+                order = np.argsort(t, kind="stable")
+                self.observer.on_openings(s, t[order], p[order], pair[order])
         e.event_count.fill(0)
 
     # -- observation ----------------------------------------------------------------------
