@@ -15,7 +15,7 @@ import pytest
 from conftest import two_grain_scene
 from tigrain.errors import SimulationError
 from tigrain.scene import compile_key, load_scene
-from tigrain.simulation import Simulation, schedule_for
+from tigrain.simulation import Observer, Simulation, schedule_for
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = ROOT / "assets" / "scenes" / "quick.toml"
@@ -33,12 +33,23 @@ def loaded_bed():
     return sim.engine.state_arrays(), sim.snapshot(0).sleeper_y
 
 
+class Openings(Observer):
+    """Collects each scene's contact openings as the engine hands them over."""
+
+    def __init__(self):
+        self.by_scene = {}
+
+    def on_openings(self, s, t, pos, pairs):
+        self.by_scene.setdefault(s, []).extend(
+            (float(a), tuple(p), tuple(q)) for a, p, q in zip(t, pos, pairs.tolist()))
+
+
 def batch(schedule, start, sleeper_y):
     """N_SCENES copies of the bed under cyclic loads of different amplitudes."""
     scenes = [load_scene(QUICK, [*ENERGY, f"solver.schedule={schedule}",
                                  f"load.dF={400 + 25 * s}"])
               for s in range(N_SCENES)]
-    sim = Simulation(scenes)
+    sim = Simulation(scenes, observer=Openings())
     e = sim.engine  # (one-slot placeholders of features that are off stay one slot)
     sim.engine.restore_arrays({k: np.repeat(v, N_SCENES, axis=0)
                                if getattr(e, k).shape[0] == N_SCENES else v
@@ -46,7 +57,9 @@ def batch(schedule, start, sleeper_y):
     for s in range(N_SCENES):
         sim.set_sleeper(s, sleeper_y, load="cyclic")
     samples = [sim.step(STEPS) for _ in range(SEGMENTS)]
-    return sim, samples
+    counts = sim.engine.event_count.to_numpy()
+    sim._emit_openings()  # what a recorded run does at each frame (clears the buffers)
+    return sim, samples, counts
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +68,7 @@ def both(loaded_bed):
 
 
 def test_grain_schedule_follows_the_scene_schedule(both):
-    (ref, ref_samples), (par, par_samples) = both["scene"], both["grain"]
+    (ref, ref_samples, ref_ev), (par, par_samples, par_ev) = both["scene"], both["grain"]
     assert ref.layout.schedule == "scene" and par.layout.schedule == "grain"
     moved = []
     for s in range(N_SCENES):
@@ -79,9 +92,16 @@ def test_grain_schedule_follows_the_scene_schedule(both):
         moved.append(a.sleeper_y)
     # the loads differ, so the scenes do: nothing was shared between them
     assert len(set(np.round(moved, 12))) == N_SCENES
-    # the openings of each scene, as a set (their order within a step is the threads')
-    ev_ref, ev_par = ref.engine.event_count.to_numpy(), par.engine.event_count.to_numpy()
-    assert np.array_equal(ev_ref, ev_par) and ev_ref.sum() > 0
+    # the openings of each scene: time and pair exactly, the point to round-off (their
+    # order within one step is the threads')
+    assert np.array_equal(ref_ev, par_ev) and ref_ev.sum() > 0
+    got_ref, got_par = ref.observer.by_scene, par.observer.by_scene
+    assert sorted(got_ref) == sorted(got_par) and len(got_ref) > N_SCENES // 2
+    for s in got_ref:
+        a, b = (sorted(g[s], key=lambda e: (e[0], e[2])) for g in (got_ref, got_par))
+        assert len(a) == ref_ev[s]
+        assert [(t, q) for t, _, q in a] == [(t, q) for t, _, q in b], s
+        assert np.abs(np.array([p for _, p, _ in a]) - np.array([p for _, p, _ in b])).max() < 1e-9
     assert np.array_equal(ref.engine.rebuilds.to_numpy(), par.engine.rebuilds.to_numpy())
 
 
