@@ -1,0 +1,72 @@
+"""Does a change keep the scene-serial schedule's results to the bit? Run this script with
+the checkout before and after the change, from the same settled checkpoint, and compare.
+
+    python benchmarks/same_bits.py before.npz CHECKPOINT     # in the old checkout
+    python benchmarks/same_bits.py after.npz CHECKPOINT      # in the new one
+    python benchmarks/same_bits.py --compare before.npz after.npz
+
+CHECKPOINT is a settled bed of ``assets/scenes/partial.toml`` (``tigrain bench`` caches one
+in ``$TIGRAIN_CACHE``, default ``~/.cache/tigrain/settled-partial-*.npz``). Two runs are
+stored: the bed under a 30 Hz, 1 kN load for 20,000 steps of 1e-6 s with openings (the
+full contact law), and 60 grains deposited by the Gear scheme with energy bookkeeping for
+20,000 steps. ``--compare`` prints, for each array, whether the two files hold the same
+bits, and exits 1 if any differs.
+"""
+
+import argparse
+import sys
+
+import numpy as np
+
+
+def record(out: str, checkpoint: str) -> None:
+    from tigrain.engine import Engine
+    from tigrain.scene import load_scene
+    from tigrain.simulation import Simulation
+
+    res = {}
+    sim = Simulation(load_scene("assets/scenes/partial.toml"))
+    sim.load_checkpoint(checkpoint)
+    sim.params[0, Engine.P_DF] = 1000.0
+    sim.params[0, Engine.P_OMEGA] = 2 * np.pi * 30.0
+    sim.params[0, Engine.P_LOAD_ON] = 1.0
+    sim.params[0, Engine.P_EVENTS_ON] = 1.0
+    for _ in range(4):
+        sim.step(5000, dt=1e-6)
+    res["loaded_q"] = sim.engine.grain_q.to_numpy()
+    res["loaded_sleeper"] = sim.engine.sleeper_q.to_numpy()
+    res["loaded_openings"] = sim.engine.event_count.to_numpy()
+    gear = Simulation(load_scene("assets/scenes/partial.toml", [
+        "solver.integrator=gear", "record.energy=true", "grains.count=60"]))
+    for _ in range(4):
+        gear.step(5000)
+    res["gear_q"] = gear.engine.grain_q.to_numpy()
+    res["gear_energy"] = gear.engine.energy_acc.to_numpy()
+    np.savez(out, **res)
+    print(f"wrote {out}: {', '.join(res)}")
+
+
+def compare(a_path: str, b_path: str) -> int:
+    a, b = np.load(a_path), np.load(b_path)
+    same = True
+    for k in a.files:
+        eq = k in b.files and np.array_equal(a[k], b[k])
+        same &= eq
+        print(f"{k:16s} {'same bits' if eq else 'DIFFERENT'}")
+    return 0 if same else 1
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--compare", action="store_true", help="compare two files written before")
+    p.add_argument("first")
+    p.add_argument("second")
+    a = p.parse_args()
+    if a.compare:
+        return compare(a.first, a.second)
+    record(a.first, a.second)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
