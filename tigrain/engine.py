@@ -734,11 +734,7 @@ class Engine:
             q, v, a, d3, d4, d5 = gear_predict(
                 self.grain_q[s, i], self.grain_v[s, i], self.grain_a[s, i],
                 self.grain_d3[s, i], self.read_d4(s, i), self.read_d5(s, i), dt)
-            self.grain_q[s, i] = q
-            self.grain_v[s, i] = v
-            self.grain_a[s, i] = a
-            self.grain_d3[s, i] = d3
-            self.write_d45(s, i, d4, d5)
+            self.write_gear_grain(s, i, q, v, a, d3, d4, d5)
         else:
             q, v = verlet_predict(self.grain_q[s, i], self.grain_v[s, i],
                                   self.grain_a[s, i], dt)
@@ -783,6 +779,15 @@ class Engine:
         return d
 
     @ti.func
+    def write_gear_grain(self, s, i, q, v, a, d3, d4, d5):
+        """Store grain i's Gear state (position, velocity, acceleration, higher terms)."""
+        self.grain_q[s, i] = q
+        self.grain_v[s, i] = v
+        self.grain_a[s, i] = a
+        self.grain_d3[s, i] = d3
+        self.write_d45(s, i, d4, d5)
+
+    @ti.func
     def write_d45(self, s, i, d4, d5):
         if ti.static(self.layout.gear_values >= 5):
             self.grain_d4[s, i] = d4
@@ -810,11 +815,7 @@ class Engine:
                 self.grain_q[s, i], self.grain_v[s, i], self.grain_a[s, i],
                 self.grain_d3[s, i], self.read_d4(s, i), self.read_d5(s, i), a_new, dt,
                 self.layout.gear_values)
-            self.grain_q[s, i] = q
-            self.grain_v[s, i] = v
-            self.grain_a[s, i] = a
-            self.grain_d3[s, i] = d3
-            self.write_d45(s, i, d4, d5)
+            self.write_gear_grain(s, i, q, v, a, d3, d4, d5)
         else:
             self.grain_v[s, i] = verlet_correct(self.grain_v[s, i], self.grain_a[s, i],
                                                 a_new, dt)
