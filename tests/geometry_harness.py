@@ -10,12 +10,13 @@ runtime.init()
 _cache = {}
 
 
-def polygon_polygon(P: np.ndarray, Q: np.ndarray, cq: np.ndarray) -> np.ndarray:
+def polygon_polygon(P: np.ndarray, Q: np.ndarray, cq: np.ndarray,
+                    screen: bool = True) -> np.ndarray:
     """Rows (area, nx, ny, ox, oy, segment, depth, gx, gy) for batches P (B,V,2), Q (B,W,2),
-    cq (B,2); (gx, gy) is the overlap centroid."""
+    cq (B,2); (gx, gy) is the overlap centroid. ``screen=False`` clips every edge."""
     B, V, _ = P.shape
     W = Q.shape[1]
-    key = ("pp", V, W)
+    key = ("pp", V, W, screen)
     if key not in _cache:
         @ti.kernel
         def k(P: ti.types.ndarray(), Q: ti.types.ndarray(), cq: ti.types.ndarray(),
@@ -30,7 +31,7 @@ def polygon_polygon(P: np.ndarray, Q: np.ndarray, cq: np.ndarray) -> np.ndarray:
                     Qm[w, 0] = Q[b, w, 0]
                     Qm[w, 1] = Q[b, w, 1]
                 a, n, o, g, seg, depth = overlap_polygon_polygon(
-                    Pm, Qm, ti.math.vec2(cq[b, 0], cq[b, 1]))
+                    Pm, Qm, ti.math.vec2(cq[b, 0], cq[b, 1]), screen)
                 out[b, 0] = a
                 out[b, 1] = n[0]
                 out[b, 2] = n[1]

@@ -79,6 +79,55 @@ def test_polygon_polygon_matches_clipping_oracle_on_random_hexagon_pairs():
     assert n_contact > 1000 and n_frame > 900
 
 
+def touching_pairs(seed, count):
+    """P at the origin and Q's vertex deepest along the outward normal of one of P's
+    edges placed at a random point of that edge, then moved out by a gap g, from -1e-5 m
+    (an overlap) to +1e-9 m, zero and picometres included: the regime of the engine's
+    contacts, where pieces of the two outlines meet at rounding level."""
+    rng = np.random.default_rng(seed)
+    gaps = np.array([-1e-5, -1e-6, -1e-7, -1e-9, -1e-12, 0.0, 1e-12, 1e-9])
+    P, Q, C = [], [], []
+    for k in range(count):
+        p, q = random_hexagon(rng), random_hexagon(rng)
+        e = rng.integers(6)
+        edge = p[(e + 1) % 6] - p[e]
+        n = np.array([edge[1], -edge[0]]) / np.linalg.norm(edge)  # outward (CCW)
+        at = p[e] + rng.uniform(0.05, 0.95) * edge
+        cq = at - q[np.argmin(q @ n)] + gaps[k % len(gaps)] * n
+        P.append(p)
+        Q.append(q + cq)
+        C.append(cq)
+    return np.array(P), np.array(Q), np.array(C)
+
+
+def test_the_edge_screen_changes_no_result_to_the_bit():
+    """The side-value screen skips only clips that come out empty: every output, on
+    random, deep, touching and degenerate pairs, has the same bits with and without it."""
+    sets = [random_pairs(seed=21, count=1000), touching_pairs(seed=22, count=2000)]
+    rng = np.random.default_rng(23)
+    P = np.array([random_hexagon(rng) for _ in range(200)])
+    C = rng.normal(size=(200, 2)) * 0.5e-3
+    sets.append((P, P[::-1] + C[:, None], C))  # deep overlaps
+    # degenerate: rectangles with collinear edges, a vertex on a vertex, on an edge
+    a = 4e-3
+    rect = rectangle(2 * a, 2 * a, 6)
+    diamond = np.array([[0.0, -a], [a / 2, -a / 2], [a, 0.0], [0.0, a], [-a / 2, a / 2],
+                        [-a, 0.0]])
+    shifts = np.array([[2 * a - 1e-6, 0.0], [2 * a, 0.0], [2 * a, 2 * a], [a, 2 * a],
+                       [2 * a - 1e-12, 1e-3], [0.3 * a, 2 * a - 1e-9], [2 * a, a]])
+    sets.append((np.repeat(rect[None], len(shifts), 0), rect[None] + shifts[:, None],
+                 shifts))
+    sets.append((np.repeat(rect[None], len(shifts), 0), diamond[None] + shifts[:, None],
+                 shifts))
+    contacts = 0
+    for P, Q, C in sets:
+        screened = gh.polygon_polygon(P, Q, C)
+        clipped = gh.polygon_polygon(P, Q, C, screen=False)
+        assert np.array_equal(screened, clipped)
+        contacts += int((clipped[:, 0] > 0).sum())
+    assert contacts > 1500
+
+
 def test_no_overlap_gives_no_contact():
     P, Q, C = random_pairs(seed=12, count=200)
     # push Q beyond the sum of circumradii: never a contact

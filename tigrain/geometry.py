@@ -25,6 +25,10 @@ relating the couple of intersection points", ``shared/design/model.md``):
 Speed: the edge loops are runtime loops, not unrolled, and the engine calls each function
 from one site only (the sleeper is a padded polygon): the inlined, fully unrolled overlap
 is large, and the step ran faster with less code in its loop (``docs/performance.md``).
+Before clipping, the side values of each polygon's vertices on the other's edge lines
+screen out the edges that are wholly outside (and pairs that an edge line separates);
+the screen only skips clips whose result is empty, so it changes no result to the bit
+(``tests/test_geometry.py``).
 
 All coordinates passed in are relative to P's centroid (precision: positions are ~0.1 m,
 overlaps ~1e-6 m). Vertices are CCW; a polygon's vertex count is static (shapes with
@@ -150,15 +154,32 @@ def _crossings(P: ti.template(), T0: ti.template(), T1: ti.template()):
 
 
 @ti.func
-def _segment_distance2(c, a, b):
-    """Squared distance from point c to the segment a-b."""
-    d = b - a
-    dd = d.dot(d)
-    t = 0.0
-    if dd > 0.0:
-        t = ti.min(ti.max((c - a).dot(d) / dd, 0.0), 1.0)
-    e = a + t * d - c
-    return e.dot(e)
+def _edges_outside(P: ti.template(), Q: ti.template(), tol):
+    """Which edges of P lie wholly outside Q, judged on Q's edge lines, and whether one
+    of those lines separates all of P from Q.
+
+    The side value of P's vertex k on Q's edge m, ``cross2(q1 - q0, p_k - q0)``, is the
+    clipping's own ``f0``. An edge of P whose two ends are both beyond one edge line by
+    more than ``tol`` (a margin far above the rounding of the products) is clipped away
+    entirely, whatever the rounding: skipping its clip changes no result. Returns
+    ``(outside, separated)``: an i32 vector over P's edges (1: skip) and a bool.
+    """
+    npv = ti.static(P.n)
+    nqv = ti.static(Q.n)
+    outside = ti.Vector([0] * npv, dt=ti.i32)
+    separated = False
+    for m in ti.static(range(nqv)):
+        q0 = vec2(Q[m, 0], Q[m, 1])
+        e = vec2(Q[(m + 1) % nqv, 0], Q[(m + 1) % nqv, 1]) - q0
+        beyond = ti.Vector([0] * npv, dt=ti.i32)
+        for k in ti.static(range(npv)):
+            beyond[k] = ti.select(cross2(e, vec2(P[k, 0], P[k, 1]) - q0) < -tol, 1, 0)
+        every = 1
+        for k in ti.static(range(npv)):
+            outside[k] |= beyond[k] & beyond[(k + 1) % npv]
+            every &= beyond[k]
+        separated = separated or every == 1
+    return outside, separated
 
 
 @ti.func
@@ -182,7 +203,8 @@ def _shoelace(pa, pb, o, found, area2, csum):
 
 
 @ti.func
-def overlap_polygon_polygon(P: ti.template(), Q: ti.template(), cq):
+def overlap_polygon_polygon(P: ti.template(), Q: ti.template(), cq,
+                            screen: ti.template() = True):
     """Overlap of convex polygons P and Q (both CCW, coordinates relative to P's centroid).
 
     ``cq`` is Q's centroid (relative). Returns ``(area, normal, point, centroid, segment,
@@ -200,32 +222,44 @@ def overlap_polygon_polygon(P: ti.template(), Q: ti.template(), cq):
     csum = vec2(0.0)  # sum of (a + b) cross(a, b) about o: 6 area x (centroid - o)
     o = vec2(0.0)
     found = False
-    # an edge that misses the other polygon's circumcircle has no piece inside it
+    # An edge wholly beyond one of the other polygon's edge lines has no piece inside
+    # it; its clip is skipped (the margin: 1e-9 of the polygons' squared circumradii,
+    # about their centroids). A line that has all of the other polygon beyond it
+    # separates the two: no overlap, nothing clipped.
     rp2 = 0.0
     for k in ti.static(range(npv)):
         rp2 = ti.max(rp2, P[k, 0] * P[k, 0] + P[k, 1] * P[k, 1])
     rq2 = 0.0
     for m in ti.static(range(nqv)):
         rq2 = ti.max(rq2, (Q[m, 0] - cq[0]) ** 2 + (Q[m, 1] - cq[1]) ** 2)
-    for k in range(npv):
-        a = vec2(P[k, 0], P[k, 1])
-        b = vec2(P[(k + 1) % npv, 0], P[(k + 1) % npv, 1])
-        T1[k] = -1.0
-        if _segment_distance2(cq, a, b) <= rq2 * (1.0 + 1e-9):
-            t0, t1 = clip_segment_polygon(a, b, Q, False)
-            T0[k] = t0
-            T1[k] = t1
-            if t1 > t0:
-                o, found, area2, csum = _shoelace(a + t0 * (b - a), a + t1 * (b - a), o,
-                                                  found, area2, csum)
-    for m in range(nqv):
-        a = vec2(Q[m, 0], Q[m, 1])
-        b = vec2(Q[(m + 1) % nqv, 0], Q[(m + 1) % nqv, 1])
-        if _segment_distance2(vec2(0.0), a, b) <= rp2 * (1.0 + 1e-9):
-            t0, t1 = clip_segment_polygon(a, b, P, True)
-            if t1 > t0:
-                o, found, area2, csum = _shoelace(a + t0 * (b - a), a + t1 * (b - a), o,
-                                                  found, area2, csum)
+    tol = 1e-9 * (rp2 + rq2)
+    skip_p = ti.Vector([0] * npv, dt=ti.i32)
+    skip_q = ti.Vector([0] * nqv, dt=ti.i32)
+    sep_p = False
+    sep_q = False
+    if ti.static(screen):  # off: every edge clipped (tests: the screen changes nothing)
+        skip_p, sep_p = _edges_outside(P, Q, tol)
+        skip_q, sep_q = _edges_outside(Q, P, tol)
+    if not (sep_p or sep_q):
+        for k in range(npv):
+            a = vec2(P[k, 0], P[k, 1])
+            b = vec2(P[(k + 1) % npv, 0], P[(k + 1) % npv, 1])
+            T1[k] = -1.0
+            if skip_p[k] == 0:
+                t0, t1 = clip_segment_polygon(a, b, Q, False)
+                T0[k] = t0
+                T1[k] = t1
+                if t1 > t0:
+                    o, found, area2, csum = _shoelace(a + t0 * (b - a), a + t1 * (b - a),
+                                                      o, found, area2, csum)
+        for m in range(nqv):
+            a = vec2(Q[m, 0], Q[m, 1])
+            b = vec2(Q[(m + 1) % nqv, 0], Q[(m + 1) % nqv, 1])
+            if skip_q[m] == 0:
+                t0, t1 = clip_segment_polygon(a, b, P, True)
+                if t1 > t0:
+                    o, found, area2, csum = _shoelace(a + t0 * (b - a), a + t1 * (b - a),
+                                                      o, found, area2, csum)
     area = 0.5 * area2
     normal = vec2(0.0)
     point = vec2(0.0)
