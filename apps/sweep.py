@@ -48,20 +48,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                        help="worker processes of the local cluster (default: one per core)")
     where.add_argument("--serial", "--no-dask", dest="serial", action="store_true",
                        help="no Dask: run one after another in this process (debugging)")
+    p.add_argument("--batch", type=_positive_int, default=1, metavar="N",
+                   help="runs a worker advances together as the scenes of one engine (runs "
+                        "of one compile key; default 1). On a CPU worker processes do as "
+                        "well; on a GPU, hundreds")
     p.add_argument("--dry-run", action="store_true",
                    help="validate and list the runs (and which are finished), run nothing")
     p.add_argument("--no-progress", action="store_true", help="no progress output")
 
 
-def _where(args, n_todo: int) -> str:
-    from tigrain.sweep import default_workers
+def _where(args, todo) -> str:
+    from tigrain.sweep import batches, default_workers
 
+    groups = batches(todo, args.batch)
+    batched = (f" in {len(groups)} batch{'es' if len(groups) != 1 else ''} of up to "
+               f"{args.batch}" if args.batch > 1 else "")
     if args.serial:
-        return "one after another in this process"
+        return "one after another in this process" + batched
     if args.scheduler:
-        return f"on the Dask cluster at {args.scheduler}"
-    n = max(1, min(args.workers or default_workers(), n_todo))
-    return f"on a local Dask cluster of {n} worker{'s' if n != 1 else ''}"
+        return f"on the Dask cluster at {args.scheduler}" + batched
+    n = max(1, min(args.workers or default_workers(), len(groups)))
+    return f"on a local Dask cluster of {n} worker{'s' if n != 1 else ''}" + batched
 
 
 def main(args: argparse.Namespace) -> int:
@@ -83,7 +90,7 @@ def main(args: argparse.Namespace) -> int:
     print(f"sweep {sweep.name}: {len(specs)} runs of {sweep.scene.name}"
           + (f" over {swept}" if swept else "") + f", into {out}")
     print(f"  {len(specs) - len(todo)} finished (skipped), {len(todo)} to run"
-          + (f" {_where(args, len(todo))}" if todo else ""))
+          + (f" {_where(args, todo)}" if todo else ""))
     for s in todo:
         if s.state != "new":
             print(f"  {s.run_id}: runs again: {s.state}")
@@ -112,7 +119,7 @@ def main(args: argparse.Namespace) -> int:
     progress = SweepProgress(len(todo), enabled=not args.no_progress, bar=not args.serial)
     try:
         dispatch(todo, scheduler=args.scheduler, workers=args.workers, serial=args.serial,
-                 progress=progress, on_row=on_row)
+                 batch=args.batch, progress=progress, on_row=on_row)
     except KeyboardInterrupt:
         progress.close()
         left = [r for r in order if r not in rows]

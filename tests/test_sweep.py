@@ -20,6 +20,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from apps import cli
@@ -400,6 +401,59 @@ id = "stuck"
     log = (out / "stuck_f40.log").read_text()
     assert "Traceback" in log and "did not reach equilibrium" in log
     assert "[deposition]" in (out / "ok_f40.log").read_text()
+
+
+def test_batched_runs_equal_runs_alone_and_a_failing_scene_leaves_the_others(tmp_path,
+                                                                            capsys):
+    """Four runs of one compile key as one batch on one worker: the two made to fail
+    (their deposition given 1 ms) are reported, one after the other as each stops the
+    batch, and the other two complete as a batch; their readings and cycle series are
+    those of the same runs one a task."""
+    from analysis.io import load_run
+
+    body = """
+[set]
+"load.frequency" = 40.0
+[grid]
+"load.dF" = [100.0, 150.0]
+[[runs]]
+id = "ok"
+"""
+    stuck = '[[runs]]\nid = "stuck"\n"protocol.max_time" = 0.001\n'
+    batched = sweep_file(tmp_path, body + stuck, "batched.toml")
+    out_b = tmp_path / "batched"
+    code = cli.main(["sweep", str(batched), "-o", str(out_b), "--workers", "1", "--batch", "4",
+                     "--cycles", "3", "--no-progress"])
+    captured = capsys.readouterr()
+    assert code == 1
+    assert "in 1 batch of up to 4" in captured.out
+    rows = {r["run_id"]: r for r in rows_of(out_b / "sweep.csv")}
+    for rid in ("stuck_dF100", "stuck_dF150"):
+        assert rows[rid]["status"] == "failed" and "did not reach equilibrium" in rows[rid]["error"]
+    ok_ids = ("ok_dF100", "ok_dF150")
+    assert all(rows[r]["status"] == "completed" and float(rows[r]["B"]) > 0 for r in ok_ids)
+    log = (out_b / "ok_dF100.log").read_text()
+    assert "as one batch of 4" in log and "running again without it" in log
+    assert "as one batch of 2" in log  # the two that were left, together again
+    assert "Traceback" in (out_b / "stuck_dF150.log").read_text()
+
+    alone = sweep_file(tmp_path, body, "alone.toml")
+    out_a = tmp_path / "alone"
+    assert cli.main(["sweep", str(alone), "-o", str(out_a), "--workers", "2", "--cycles", "3",
+                     "--no-progress"]) == 0
+    capsys.readouterr()
+    rows_a = {r["run_id"]: r for r in rows_of(out_a / "sweep.csv")}
+    for rid in ok_ids:
+        for col in ("B", "se_B_hac", "acc_max_g", "contact_loss_percent", "n_cycles"):
+            assert rows[rid][col] == rows_a[rid][col], (rid, col)
+        run_b, run_a = load_run(out_b / f"{rid}.rrd"), load_run(out_a / f"{rid}.rrd")
+        assert run_b.ok and run_a.ok
+        for path in ("/sleeper/settlement", "/contacts/count"):
+            for got, want in zip(run_b.series(path), run_a.series(path)):
+                np.testing.assert_array_equal(got, want)
+        for got, want in zip(run_b.cycle_series("/cycles/settlement"),
+                             run_a.cycle_series("/cycles/settlement")):
+            np.testing.assert_array_equal(got, want)
 
 
 def test_serial_mode_reports_a_failure_without_dask(tmp_path):

@@ -16,7 +16,17 @@ class SceneError(TigrainError, ValueError):
 
 
 class SimulationError(TigrainError, RuntimeError):
-    """A run that cannot go on (NaN, a grain leaving the domain, a deep overlap, overflow)."""
+    """A run that cannot go on (NaN, a grain leaving the domain, a deep overlap, overflow).
+
+    ``scene_index`` is the batch index of the scene that stopped, where one did (a batch
+    of scenes stops at the first failure of any of them)."""
+
+    def __init__(self, message: str, scene_index: int | None = None):
+        super().__init__(message)
+        self.scene_index = scene_index
+
+    def __reduce__(self):  # keeps scene_index through pickling (worker processes)
+        return (type(self), (str(self), self.scene_index))
 
 
 class RecordingError(TigrainError):

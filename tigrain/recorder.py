@@ -418,8 +418,9 @@ class StopSignal(SystemExit):
         super().__init__(128 + signum)
 
 
-def install_stop_handlers(recorder: Recorder) -> Callable[[], None]:
-    """Make termination signals close ``recorder`` cleanly; return a function that restores the old handlers.
+def install_stop_handlers(*recorders: Recorder) -> Callable[[], None]:
+    """Make termination signals close the ``recorders`` cleanly (a batch has several);
+    return a function that restores the old handlers.
 
     * SIGTERM (and SIGHUP where it exists): the recording is closed with reason
       ``"terminated by SIGTERM"`` (``ok=False``), then :class:`StopSignal` (a ``SystemExit``
@@ -435,7 +436,9 @@ def install_stop_handlers(recorder: Recorder) -> Callable[[], None]:
 
     def on_terminate(signum: int, frame: Any) -> None:
         stop = StopSignal(signum)
-        recorder.close(stop.reason, ok=False)
+        for recorder in recorders:
+            if not recorder.closed:
+                recorder.close(stop.reason, ok=False)
         raise stop
 
     previous: dict[int, Any] = {}

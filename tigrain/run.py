@@ -375,18 +375,19 @@ class RunResult:
 
 
 class _Collector(Observer):
-    """Keeps the per-cycle series and counts in memory for the end summary."""
+    """Keeps scene ``s``'s per-cycle series and counts in memory for the end summary."""
 
-    def __init__(self):
+    def __init__(self, s: int = 0):
+        self.s = s
         self.cycles = _Columns()
         self.openings = 0
 
     def on_cycles(self, s, n, values):
-        if s == 0:
+        if s == self.s:
             self.cycles.add(n, values)
 
     def on_openings(self, s, t, pos, pairs):
-        if s == 0:
+        if s == self.s:
             self.openings += len(t)
 
 
@@ -422,7 +423,25 @@ def run_scene(scene: Scene, out: str | Path | None, *, cycles: int | None = None
     every that many load cycles (:func:`checkpoint_path`); :func:`resume_run` continues a
     run stopped after one. A checkpoint left by an earlier run at ``out`` is removed.
     """
-    return _run(scene, out, cycles=cycles, progress=progress, spawn=spawn, connect=connect)
+    return _run([scene], [out], cycles=cycles, progress=progress, spawn=spawn,
+                connect=connect)[0]
+
+
+def run_batch(scenes: list[Scene], outs: list[str | Path], *, cycles: int | None = None,
+              progress: bool = True) -> list[RunResult]:
+    """Generate, deposit, load and record several scenes as one batch: one Engine (one
+    compilation; the scenes must share :func:`tigrain.scene.compile_key`) advances them
+    together, and scene k is recorded into ``outs[k]`` as :func:`run_scene` would record
+    it alone (a scene's results do not depend on its batch: ``tests/test_batch.py``).
+
+    No checkpoints are written (an interrupted batch runs again). A scene that fails
+    stops the batch: the :class:`~tigrain.errors.SimulationError` names it
+    (``scene_index``), and every recording of the batch is closed unfinished.
+    """
+    if len(scenes) != len(outs) or not scenes:
+        raise ValueError("run_batch needs one output path a scene, and at least one scene")
+    return _run(list(scenes), list(outs), cycles=cycles, progress=progress, spawn=False,
+                connect=None, checkpoints=False)
 
 
 def check_resume(out: str | Path) -> tuple[Scene, dict, dict]:
@@ -493,50 +512,60 @@ def resume_run(out: str | Path, *, progress: bool = True, spawn: bool = False,
     Taichi kernel runs when there is nothing valid to resume.
     """
     scene, extra, arrays = check_resume(out)
-    return _run(scene, out, cycles=int(extra["cycles"]), progress=progress, spawn=spawn,
-                connect=connect, resume=(extra, arrays))
+    return _run([scene], [out], cycles=int(extra["cycles"]), progress=progress, spawn=spawn,
+                connect=connect, resume=(extra, arrays))[0]
 
 
-def _run(scene: Scene, out: str | Path | None, *, cycles: int | None, progress: bool,
+def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,
          spawn: bool, connect: str | None, resume: tuple[dict, dict] | None = None,
-         ) -> RunResult:
+         checkpoints: bool = True) -> list[RunResult]:
+    """Run ``scenes`` as one batch, recording scene k into ``outs[k]`` (None: nothing).
+    Checkpoints and ``resume`` are for a batch of one scene."""
     from .recorder import Recorder, install_stop_handlers
 
     t_start = wallclock.perf_counter()
-    recorder = None
+    S = len(scenes)
+    scene = scenes[0]
+    recorders: list = [None] * S
     restore = None
     ckpt = None
-    every = scene.record.checkpoint_cycles
+    every = scene.record.checkpoint_cycles if checkpoints and S == 1 else 0
     extra, arrays = resume if resume is not None else ({}, {})
     wall_before = float(extra.get("wall_time_s", 0.0))
-    if out is not None:
-        out = Path(out)
+    outs = [None if o is None else Path(o) for o in outs]
+    for k, (sc, out) in enumerate(zip(scenes, outs)):
+        if out is None:
+            continue
         if checkpoint_path(out).is_dir():
             raise RecordingError(f"cannot write checkpoints of '{out}': '{checkpoint_path(out)}' "
                                  "is a folder")
-        common = dict(scene=scene_to_flat(scene), scene_toml=scene_to_toml(scene),
+        common = dict(scene=scene_to_flat(sc), scene_toml=scene_to_toml(sc),
                       version=__version__, schema_version=SCHEMA_VERSION, spawn=spawn,
                       connect=connect)
         if resume is None:
-            recorder = Recorder(out, **common)
+            recorders[k] = Recorder(out, **common)
             checkpoint_path(out).unlink(missing_ok=True)  # an earlier run's: not this file's
         else:
-            recorder = Recorder(out, recording_id=extra["recording_id"],
-                                append_after=int(extra["recording"]["bytes"]), **common)
-        ckpt = checkpoint_path(out) if every > 0 else None
-        restore = install_stop_handlers(recorder)
-    collector = _Collector()
+            recorders[k] = Recorder(out, recording_id=extra["recording_id"],
+                                    append_after=int(extra["recording"]["bytes"]), **common)
+    if recorders[0] is not None and every > 0:
+        ckpt = checkpoint_path(outs[0])
+    live = [r for r in recorders if r is not None]
+    if live:
+        restore = install_stop_handlers(*live)
+    collectors = [_Collector(k) for k in range(S)]
     if resume is not None:
         names = [k[len("cycle_"):] for k in arrays if k.startswith("cycle_")]
-        collector.cycles.add(arrays["cycles_n"], {k: arrays["cycle_" + k] for k in names})
-        collector.openings = int(extra.get("openings", 0))
+        collectors[0].cycles.add(arrays["cycles_n"], {k: arrays["cycle_" + k] for k in names})
+        collectors[0].openings = int(extra.get("openings", 0))
     prog = ProgressObserver() if progress else None
-    rec_obs = None
-    result = RunResult(scene=scene, out=out)
+    rec_obs: list = [None] * S
+    results = [RunResult(scene=sc, out=out) for sc, out in zip(scenes, outs)]
     n_cycles = scene.load.cycles if cycles is None else cycles
 
     def save_checkpoint(c: int) -> None:
-        rec_obs.flush_series()
+        recorder, obs, collector, out = recorders[0], rec_obs[0], collectors[0], outs[0]
+        obs.flush_series()
         n_bytes = recorder.flush(pin=True)  # the checkpoint refers to these bytes
         n, cols = collector.cycles.peek()
         meta = {
@@ -547,7 +576,7 @@ def _run(scene: Scene, out: str | Path | None, *, cycles: int | None, progress: 
             "recorder": recorder.state(), "openings": int(collector.openings),
             "wall_time_s": wall_before + wallclock.perf_counter() - t_start,
         }
-        saved = {**rec_obs.state_arrays(), "cycles_n": n.astype(np.int64)}
+        saved = {**obs.state_arrays(), "cycles_n": n.astype(np.int64)}
         saved.update({"cycle_" + k: v for k, v in cols.items()})
         try:
             sim.save_checkpoint(ckpt, meta, saved)
@@ -557,32 +586,40 @@ def _run(scene: Scene, out: str | Path | None, *, cycles: int | None, progress: 
                 f"(the recording holds every cycle up to {c})") from None
 
     try:
-        sim = Simulation(scene)
+        sim = Simulation(scenes)
         if resume is not None:
-            sim.load_checkpoint(checkpoint_path(out))
-        if recorder is not None:
-            rec_obs = RecordingObserver(recorder, sim)
-            if resume is not None:
-                rec_obs.restore_arrays(arrays)
-                recorder.restore_state(extra["recorder"])
-        sim.observer = Fanout(rec_obs, prog, collector)
+            sim.load_checkpoint(checkpoint_path(outs[0]))
+        for k, recorder in enumerate(recorders):
+            if recorder is not None:
+                rec_obs[k] = RecordingObserver(recorder, sim, k)
+        if resume is not None and rec_obs[0] is not None:
+            rec_obs[0].restore_arrays(arrays)
+            recorders[0].restore_state(extra["recorder"])
+        sim.observer = Fanout(*rec_obs, prog, *collectors)
         if resume is None:
             sim.setup()
-        st = sim.states[0]
-        result.bed, result.deposition, result.static = st.equilibrium, st.deposition, st.static
+        for k, st in enumerate(sim.states):
+            results[k].bed, results[k].deposition = st.equilibrium, st.deposition
+            results[k].static = st.static
         if scene.sleeper.enabled and n_cycles > 0:
             sim.load_cycles(n_cycles, checkpoint_every=every if ckpt is not None else 0,
                             on_checkpoint=save_checkpoint)
         else:
-            sim.observer.on_phase(0, "loading", {"cycles": 0})  # writes the set-up frames
-        result.wall_time = dict(sim.wall_time)
+            for k in range(S):  # writes the set-up frames
+                sim.observer.on_phase(k, "loading", {"cycles": 0})
+        for r in results:
+            r.wall_time = dict(sim.wall_time)
     except BaseException as exc:
-        result.stop_reason = _reason(exc)
-        if recorder is not None and not recorder.closed:
+        reason = _reason(exc)
+        for r in results:
+            r.stop_reason = reason
+        for obs, recorder in zip(rec_obs, recorders):
+            if recorder is None or recorder.closed:
+                continue
             try:
-                if rec_obs is not None:
-                    rec_obs.close()
-                recorder.close(reason=getattr(exc, "reason", result.stop_reason), ok=False)
+                if obs is not None:
+                    obs.close()
+                recorder.close(reason=getattr(exc, "reason", reason), ok=False)
             except RecordingError:
                 pass  # the recorder kept the file readable; the first error is the one to report
         raise
@@ -591,24 +628,27 @@ def _run(scene: Scene, out: str | Path | None, *, cycles: int | None, progress: 
             prog.close()
         if restore is not None:
             restore()
-    n, cols = collector.cycles.take()
-    if n is not None:
-        result.cycles = n.astype(int)
-        result.cycle_settlement = cols["settlement"]
-        result.cycle_permanent = cols["permanent_contacts"]
-        result.cycle_peak_acc = cols["peak_acceleration"]
-        result.cycle_acc_amplitude = cols["acceleration_amplitude"]
-    result.openings = collector.openings
-    result.wall_time["total"] = wall_before + wallclock.perf_counter() - t_start
-    if recorder is not None:
-        rec_obs.close()
-        for k, v in result.bed.items():
-            recorder.set_property(f"bed.{k}", float(v))
-        recorder.set_property("wall_time_s", result.wall_time["total"])
-        recorder.close(reason="completed", ok=True, footer=False)
-        checkpoint_path(out).unlink(missing_ok=True)  # before the file changes (add_footer)
-        recorder.add_footer()
-    return result
+    total = wall_before + wallclock.perf_counter() - t_start
+    for result, collector, obs, recorder, out in zip(results, collectors, rec_obs, recorders,
+                                                     outs):
+        n, cols = collector.cycles.take()
+        if n is not None:
+            result.cycles = n.astype(int)
+            result.cycle_settlement = cols["settlement"]
+            result.cycle_permanent = cols["permanent_contacts"]
+            result.cycle_peak_acc = cols["peak_acceleration"]
+            result.cycle_acc_amplitude = cols["acceleration_amplitude"]
+        result.openings = collector.openings
+        result.wall_time["total"] = total
+        if recorder is not None:
+            obs.close()
+            for k, v in result.bed.items():
+                recorder.set_property(f"bed.{k}", float(v))
+            recorder.set_property("wall_time_s", total)
+            recorder.close(reason="completed", ok=True, footer=False)
+            checkpoint_path(out).unlink(missing_ok=True)  # before the file changes (add_footer)
+            recorder.add_footer()
+    return results
 
 
 def _reason(exc: BaseException) -> str:

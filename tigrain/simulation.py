@@ -475,7 +475,8 @@ class Simulation:
         detail = f" (value {value:.3g})" if value else ""
         raise SimulationError(
             f"scene '{st.scene.name}' (batch index {s}, seed {st.scene.seed}) stopped at step "
-            f"{step} during {st.phase}: {what} at {where}{detail}; likely cause: {cause}")
+            f"{step} during {st.phase}: {what} at {where}{detail}; likely cause: {cause}",
+            scene_index=s)
 
     def _channels(self, buf: np.ndarray, s: int) -> dict[str, np.ndarray]:
         return {name: buf[s, :, k] for name, k in CH.items()}
@@ -541,7 +542,8 @@ class Simulation:
                         f"{max_time_of(st):.3g} s of simulated time (rms grain speed "
                         f"{v_rms:.3g} m/s, limit {pr.v_rms:.3g}; fastest grain "
                         f"{vmax:.3g} m/s, limit {pr.v_max:.3g}); raise protocol.max_time or "
-                        "protocol.static_max_time, or relax protocol.v_rms / v_max")
+                        "protocol.static_max_time, or relax protocol.v_rms / v_max",
+                        scene_index=s)
             done_frac = float(np.mean(done))
             self.observer.on_progress(done_frac, 1.0, {"phase": phase,
                                                        "setup_time": float(elapsed.max())})

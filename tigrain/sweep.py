@@ -597,15 +597,122 @@ def execute_batch(tasks: list[dict[str, Any]], in_process: bool = False,
     reported as ``{"status": "failed", "error": ...}`` with its traceback in the log, so one
     failure never stops the others. The outcome of a completed run carries its table readings.
 
-    Batching: a batch holds runs sharing one compile key (:func:`tigrain.scene.compile_key`);
-    today they run one after another (the compiled engine is kept by the process). A batched
-    engine would run them as the scenes of one ``tigrain.simulation.Simulation`` here.
+    Batching: a batch holds runs sharing one compile key (:func:`tigrain.scene.compile_key`,
+    :func:`batches`). Several fresh runs go as the scenes of one Simulation
+    (:func:`tigrain.run.run_batch`); a run with a checkpoint to resume goes alone.
     """
     if not in_process:
         for k, v in WORKER_ENV.items():  # an existing cluster's workers may not have them
             os.environ.setdefault(k, v)
     with _PROCESS_LOCK:
+        fresh = [t for t in tasks if not _resumable_task(t)]
+        outcomes = {t["run_id"]: _execute_one(t, in_process, echo)
+                    for t in tasks if t not in fresh or len(fresh) == 1}
+        if len(fresh) > 1:
+            outcomes.update(zip([t["run_id"] for t in fresh],
+                                _execute_together(fresh, in_process, echo)))
+        return [outcomes[t["run_id"]] for t in tasks]
+
+
+def _resumable_task(task: dict[str, Any]) -> bool:
+    from .scene import scene_from_dict
+
+    return _resumable(Path(task["path"]), scene_from_dict(tomllib.loads(task["scene_toml"])))
+
+
+class _Tee:
+    """A text stream writing to several (the logs of a batch's runs)."""
+
+    def __init__(self, streams):
+        self.streams = list(streams)
+
+    def write(self, text: str) -> int:
+        for st in self.streams:
+            st.write(text)
+        return len(text)
+
+    def flush(self) -> None:
+        for st in self.streams:
+            st.flush()
+
+    def isatty(self) -> bool:
+        return False
+
+
+def _execute_together(tasks: list[dict[str, Any]], in_process: bool,
+                      echo: bool) -> list[dict[str, Any]]:
+    """Fresh runs of one compile key as one batch (``tigrain.run.run_batch``); each log
+    gets the batch's lines. A run that fails stops the batch: it is reported failed and the
+    others run again as a batch without it (their recordings restarted); an error that
+    names no run has each run again alone."""
+    t0 = wallclock.perf_counter()
+    ids = [t["run_id"] for t in tasks]
+    paths = [Path(t["path"]) for t in tasks]
+    streams = [_LogStream(Path(t["log"])) for t in tasks]
+    tee = _Tee(streams)
+    if in_process and echo:
+        tee.streams.append(sys.stderr)
+    tee.write(f"started {', '.join(ids)} as one batch of {len(tasks)} on "
+              f"{socket.gethostname()} (pid {os.getpid()})\n")
+    failure = None
+    try:
+        from analysis.io import load_run
+
+        from .errors import SimulationError
+        from .scene import scene_from_dict
+
+        scenes = [scene_from_dict(tomllib.loads(t["scene_toml"])) for t in tasks]
+        for path in paths:
+            path.unlink(missing_ok=True)  # an interrupted or stale recording: anew
+        with contextlib.redirect_stderr(tee), (
+                contextlib.nullcontext() if in_process else contextlib.redirect_stdout(tee)):
+            from .run import run_batch
+
+            run_batch(scenes, paths, progress=True)
+    except SimulationError as exc:
+        failure = exc
+    except Exception as exc:  # noqa: BLE001 - each run again alone reports its own
+        tee.write(traceback.format_exc())
+        tee.write(f"the batch stopped ({type(exc).__name__}: {exc}); each run again alone\n")
+        for st in streams:
+            st.close()
         return [_execute_one(t, in_process, echo) for t in tasks]
+    wall = wallclock.perf_counter() - t0
+    if failure is not None:
+        k = failure.scene_index
+        if k is None or not 0 <= k < len(tasks):
+            tee.write("".join(traceback.format_exception(failure)))
+            tee.write(f"the batch stopped (SimulationError: {failure}); each run again alone\n")
+            for st in streams:
+                st.close()
+            return [_execute_one(t, in_process, echo) for t in tasks]
+        error = f"SimulationError: {failure}"
+        streams[k].write("".join(traceback.format_exception(failure)))
+        streams[k].write(f"failed after {wall:.1f} s: {error}\n")
+        for j, st in enumerate(streams):
+            if j != k:
+                st.write(f"the batch stopped at a failure of {ids[k]}; running again without "
+                         "it\n")
+            st.close()
+        rest = [t for j, t in enumerate(tasks) if j != k]
+        again = (_execute_together(rest, in_process, echo) if len(rest) > 1
+                 else [_execute_one(t, in_process, echo) for t in rest])
+        failed = {"run_id": ids[k], "status": "failed", "error": error, "wall_time_s": wall,
+                  "readings": None}
+        return again[:k] + [failed] + again[k:]
+    outcomes = []
+    for t, path, st in zip(tasks, paths, streams):
+        outcome = {"run_id": t["run_id"], "status": "completed", "error": None,
+                   "wall_time_s": wall, "readings": None}
+        try:
+            outcome["readings"] = readings(load_run(path))
+        except Exception as exc:  # noqa: BLE001 - the run itself completed
+            outcome["error"] = f"reading the recording back failed: {type(exc).__name__}: {exc}"
+        st.write(f"completed after {wall:.1f} s (the batch's wall time)"
+                 + (f": {outcome['error']}" if outcome["error"] else "") + "\n")
+        st.close()
+        outcomes.append(outcome)
+    return outcomes
 
 
 def _resumable(path: Path, scene) -> bool:
@@ -775,7 +882,8 @@ def _row_of(spec: RunSpec, outcome: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def batches(specs: Sequence[RunSpec], size: int = 1) -> list[list[RunSpec]]:
-    """Runs grouped by compile key, at most ``size`` a group (1 today: :func:`execute_batch`)."""
+    """Runs grouped by compile key, at most ``size`` a group: the scenes that one worker
+    advances together in one engine (:func:`execute_batch`)."""
     from .scene import compile_key
 
     groups: dict[tuple, list[RunSpec]] = {}
@@ -788,11 +896,16 @@ def batches(specs: Sequence[RunSpec], size: int = 1) -> list[list[RunSpec]]:
 
 
 def dispatch(todo: Sequence[RunSpec], *, scheduler: str | None = None,
-             workers: int | None = None, serial: bool = False,
+             workers: int | None = None, serial: bool = False, batch: int = 1,
              progress: SweepProgress | None = None,
              on_row: Callable[[dict[str, Any]], None] | None = None,
              poll_s: float = 0.5) -> dict[str, dict[str, Any]]:
     """Run ``todo``; return ``{run id: row}`` for every run that ended (completed or failed).
+
+    ``batch``: up to that many runs of one compile key go to a worker together and run as
+    the scenes of one engine (one process, one thread: on a CPU this buys no speed over
+    as many worker processes, ``docs/performance.md``; it is for a GPU's thousands of
+    threads); 1 (default): one run a task.
 
     * ``serial``: one after another in this process (debugging; progress echoes to stderr);
     * ``scheduler``: an existing Dask cluster at that address (its workers must see the
@@ -822,10 +935,13 @@ def dispatch(todo: Sequence[RunSpec], *, scheduler: str | None = None,
     if not todo:
         return rows
     if serial:
-        for spec in todo:
-            progress.started(spec.run_id)
-            finish(spec, execute_batch([_task(spec)], in_process=True,
-                                       echo=progress.enabled)[0])
+        for group in batches(todo, batch):
+            for spec in group:
+                progress.started(spec.run_id)
+            outcomes = execute_batch([_task(s) for s in group], in_process=True,
+                                     echo=progress.enabled)
+            for spec, outcome in zip(group, outcomes):
+                finish(spec, outcome)
         return rows
 
     from distributed import Client, LocalCluster
@@ -838,7 +954,7 @@ def dispatch(todo: Sequence[RunSpec], *, scheduler: str | None = None,
             raise SweepError(f"cannot connect to the Dask scheduler at '{scheduler}': "
                              f"{exc}") from None
     else:
-        n = max(1, min(workers or default_workers(), len(todo)))
+        n = max(1, min(workers or default_workers(), len(batches(todo, batch))))
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                env=dict(WORKER_ENV), dashboard_address=None,
                                silence_logs=logging.ERROR)
@@ -857,7 +973,7 @@ def dispatch(todo: Sequence[RunSpec], *, scheduler: str | None = None,
             if any(t > 1 for t in threads):
                 progress.line("[sweep] note: workers with several threads run one tigrain run "
                               "at a time each (start them with --nthreads 1)")
-        for group in batches(todo):
+        for group in batches(todo, batch):
             key = f"tigrain-sweep-{group[0].run_id}-{os.getpid()}-{wallclock.time_ns()}"
             fut = client.submit(execute_batch, [_task(s) for s in group], key=key, pure=False)
             futures[fut] = group
