@@ -220,6 +220,32 @@ def test_a_finished_recording_must_hold_the_scene_asked_for(tmp_path, monkeypatc
     assert check_recording(spec)[0] == "not finished before (interrupted (KeyboardInterrupt))"
 
 
+def test_batches_hold_runs_of_one_compile_key_and_cycle_count(tmp_path):
+    from tigrain.sweep import batches
+
+    path = sweep_file(tmp_path, """
+[grid]
+"load.dF" = [100.0, 150.0, 200.0]
+[[runs]]
+id = "short"
+"load.cycles" = 3
+[[runs]]
+id = "long"
+"load.cycles" = 4
+[[runs]]
+id = "capped"
+"load.cycles" = 3
+"contact.sliding" = "capped"
+""")
+    specs = plan(load_sweep(path), tmp_path / "out")
+    groups = batches(specs, 2)
+    assert sorted(len(g) for g in groups) == [1, 1, 1, 2, 2, 2]
+    for g in groups:
+        assert len({s.run_id.split("_")[0] for s in g}) == 1  # one entry of [[runs]] a batch
+    assert [len(g) for g in batches(specs, 1)] == [1] * 9
+    assert sorted(len(g) for g in batches(specs, 100)) == [3, 3, 3]
+
+
 def test_check_key():
     check_key("load.dF")
     check_key("seed")

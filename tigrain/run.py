@@ -432,7 +432,8 @@ def run_batch(scenes: list[Scene], outs: list[str | Path], *, cycles: int | None
     """Generate, deposit, load and record several scenes as one batch: one Engine (one
     compilation; the scenes must share :func:`tigrain.scene.compile_key`) advances them
     together, and scene k is recorded into ``outs[k]`` as :func:`run_scene` would record
-    it alone (a scene's results do not depend on its batch: ``tests/test_batch.py``).
+    it alone (a scene's results do not depend on its batch: ``tests/test_batch.py``). All
+    run ``cycles`` load cycles (default: their common ``load.cycles``).
 
     No checkpoints are written (an interrupted batch runs again). A scene that fails
     stops the batch: the :class:`~tigrain.errors.SimulationError` names it
@@ -440,6 +441,9 @@ def run_batch(scenes: list[Scene], outs: list[str | Path], *, cycles: int | None
     """
     if len(scenes) != len(outs) or not scenes:
         raise ValueError("run_batch needs one output path a scene, and at least one scene")
+    if cycles is None and len({sc.load.cycles for sc in scenes}) > 1:
+        raise ValueError("the scenes of a batch run the same number of load cycles: give "
+                         "cycles, or batch scenes of equal load.cycles")
     return _run(list(scenes), list(outs), cycles=cycles, progress=progress, spawn=False,
                 connect=None, checkpoints=False)
 

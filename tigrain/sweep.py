@@ -882,13 +882,13 @@ def _row_of(spec: RunSpec, outcome: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def batches(specs: Sequence[RunSpec], size: int = 1) -> list[list[RunSpec]]:
-    """Runs grouped by compile key, at most ``size`` a group: the scenes that one worker
-    advances together in one engine (:func:`execute_batch`)."""
+    """Runs grouped by compile key and number of load cycles, at most ``size`` a group:
+    the scenes that one worker advances together in one engine (:func:`execute_batch`)."""
     from .scene import compile_key
 
     groups: dict[tuple, list[RunSpec]] = {}
     for s in specs:
-        groups.setdefault(compile_key(s.scene), []).append(s)
+        groups.setdefault((compile_key(s.scene), s.scene.load.cycles), []).append(s)
     out = []
     for group in groups.values():
         out += [group[k:k + size] for k in range(0, len(group), size)]
