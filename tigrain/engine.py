@@ -752,17 +752,22 @@ class Engine:
                     q, v, a, d3, d4, d5 = gear_predict(
                         self.sleeper_q[s], self.sleeper_v[s], self.sleeper_a[s],
                         self.sleeper_d3[s], self.sleeper_d4[s], self.sleeper_d5[s], dt)
-                    self.sleeper_q[s] = q
-                    self.sleeper_v[s] = v
-                    self.sleeper_a[s] = a
-                    self.sleeper_d3[s] = d3
-                    self.sleeper_d4[s] = d4
-                    self.sleeper_d5[s] = d5
+                    self.write_gear_sleeper(s, q, v, a, d3, d4, d5)
                 else:
                     q, v = verlet_predict(self.sleeper_q[s], self.sleeper_v[s],
                                           self.sleeper_a[s], dt)
                     self.sleeper_q[s] = q
                     self.sleeper_v[s] = v
+
+    @ti.func
+    def write_gear_sleeper(self, s, q, v, a, d3, d4, d5):
+        """Store the sleeper's Gear state (the predictor's and the corrector's)."""
+        self.sleeper_q[s] = q
+        self.sleeper_v[s] = v
+        self.sleeper_a[s] = a
+        self.sleeper_d3[s] = d3
+        self.sleeper_d4[s] = d4
+        self.sleeper_d5[s] = d5
 
     @ti.func
     def read_d4(self, s, i):
@@ -839,12 +844,7 @@ class Engine:
                         self.sleeper_q[s], self.sleeper_v[s], self.sleeper_a[s],
                         self.sleeper_d3[s], self.sleeper_d4[s], self.sleeper_d5[s], a_s, dt,
                         self.layout.gear_values)
-                    self.sleeper_q[s] = q
-                    self.sleeper_v[s] = v
-                    self.sleeper_a[s] = a
-                    self.sleeper_d3[s] = d3
-                    self.sleeper_d4[s] = d4
-                    self.sleeper_d5[s] = d5
+                    self.write_gear_sleeper(s, q, v, a, d3, d4, d5)
                 else:
                     self.sleeper_v[s] = verlet_correct(self.sleeper_v[s], self.sleeper_a[s],
                                                        a_s, dt)
