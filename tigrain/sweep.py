@@ -605,7 +605,7 @@ def execute_batch(tasks: list[dict[str, Any]], in_process: bool = False,
         for k, v in WORKER_ENV.items():  # an existing cluster's workers may not have them
             os.environ.setdefault(k, v)
     with _PROCESS_LOCK:
-        fresh = [t for t in tasks if not _resumable_task(t)]
+        fresh = [t for t in tasks if not _resumable_task(t)] if len(tasks) > 1 else []
         outcomes = {t["run_id"]: _execute_one(t, in_process, echo)
                     for t in tasks if t not in fresh or len(fresh) == 1}
         if len(fresh) > 1:
@@ -615,9 +615,15 @@ def execute_batch(tasks: list[dict[str, Any]], in_process: bool = False,
 
 
 def _resumable_task(task: dict[str, Any]) -> bool:
+    """Whether a task's run resumes from a checkpoint (then it runs alone); a scene that
+    does not even load is left to :func:`_execute_one`, which reports it."""
     from .scene import scene_from_dict
 
-    return _resumable(Path(task["path"]), scene_from_dict(tomllib.loads(task["scene_toml"])))
+    try:
+        scene = scene_from_dict(tomllib.loads(task["scene_toml"]))
+    except (TigrainError, tomllib.TOMLDecodeError):
+        return True
+    return _resumable(Path(task["path"]), scene)
 
 
 class _Tee:
