@@ -188,3 +188,19 @@ def test_launch_split_under_the_loaded_sleeper():
     a, b = advance([1000, 1000]), advance([2000])
     assert np.array_equal(a.pos, b.pos) and a.sleeper_y == b.sleeper_y
     assert abs(a.sleeper_y - start["sleeper_q"][0, 1]) > 1e-7  # the sleeper moved
+
+
+def test_a_batch_that_cannot_open_a_recording_closes_those_it_opened(tmp_path):
+    """The second scene's folder does not exist: the batch stops before any kernel runs,
+    and the first scene's recording, already open, is closed as failed (not left open)."""
+    from analysis.io import load_run
+    from tigrain.errors import RecordingError
+    from tigrain.run import run_batch
+    from tigrain.scene import load_scene
+
+    sc = load_scene(ROOT / "assets" / "scenes" / "quick.toml")
+    with pytest.raises(RecordingError, match="does not exist"):
+        run_batch([sc, sc], [tmp_path / "a.rrd", tmp_path / "missing" / "b.rrd"],
+                  progress=False)
+    first = load_run(tmp_path / "a.rrd")
+    assert not first.ok and "RecordingError" in first.stop_reason

@@ -537,21 +537,27 @@ def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,
     extra, arrays = resume if resume is not None else ({}, {})
     wall_before = float(extra.get("wall_time_s", 0.0))
     outs = [None if o is None else Path(o) for o in outs]
-    for k, (sc, out) in enumerate(zip(scenes, outs)):
-        if out is None:
-            continue
-        if checkpoint_path(out).is_dir():
-            raise RecordingError(f"cannot write checkpoints of '{out}': '{checkpoint_path(out)}' "
-                                 "is a folder")
-        common = dict(scene=scene_to_flat(sc), scene_toml=scene_to_toml(sc),
-                      version=__version__, schema_version=SCHEMA_VERSION, spawn=spawn,
-                      connect=connect)
-        if resume is None:
-            recorders[k] = Recorder(out, **common)
-            checkpoint_path(out).unlink(missing_ok=True)  # an earlier run's: not this file's
-        else:
-            recorders[k] = Recorder(out, recording_id=extra["recording_id"],
-                                    append_after=int(extra["recording"]["bytes"]), **common)
+    try:
+        for k, (sc, out) in enumerate(zip(scenes, outs)):
+            if out is None:
+                continue
+            if checkpoint_path(out).is_dir():
+                raise RecordingError(f"cannot write checkpoints of '{out}': "
+                                     f"'{checkpoint_path(out)}' is a folder")
+            common = dict(scene=scene_to_flat(sc), scene_toml=scene_to_toml(sc),
+                          version=__version__, schema_version=SCHEMA_VERSION, spawn=spawn,
+                          connect=connect)
+            if resume is None:
+                recorders[k] = Recorder(out, **common)
+                checkpoint_path(out).unlink(missing_ok=True)  # an earlier run's: not this file's
+            else:
+                recorders[k] = Recorder(out, recording_id=extra["recording_id"],
+                                        append_after=int(extra["recording"]["bytes"]), **common)
+    except RecordingError as exc:  # a batch's later file: close the ones already open
+        for recorder in recorders:
+            if recorder is not None:
+                recorder.close(reason=f"error: RecordingError: {exc}", ok=False)
+        raise
     if recorders[0] is not None and every > 0:
         ckpt = checkpoint_path(outs[0])
     live = [r for r in recorders if r is not None]
