@@ -660,11 +660,8 @@ def _execute_together(tasks: list[dict[str, Any]], in_process: bool,
         tee.streams.append(sys.stderr)
     tee.write(f"started {', '.join(ids)} as one batch of {len(tasks)} on "
               f"{socket.gethostname()} (pid {os.getpid()})\n")
-    failure = None
+    failure: Exception | None = None
     try:
-        from analysis.io import load_run
-
-        from .errors import SimulationError
         from .scene import scene_from_dict
 
         scenes = [scene_from_dict(tomllib.loads(t["scene_toml"])) for t in tasks]
@@ -675,26 +672,21 @@ def _execute_together(tasks: list[dict[str, Any]], in_process: bool,
             from .run import run_batch
 
             run_batch(scenes, paths, progress=True)
-    except SimulationError as exc:
+    except Exception as exc:  # noqa: BLE001 - reported below, run by run
         failure = exc
-    except Exception as exc:  # noqa: BLE001 - each run again alone reports its own
-        tee.write(traceback.format_exc())
-        tee.write(f"the batch stopped ({type(exc).__name__}: {exc}); each run again alone\n")
+    wall = wallclock.perf_counter() - t0
+    k = getattr(failure, "scene_index", None)  # a SimulationError names its scene
+    if failure is not None and not (isinstance(k, int) and 0 <= k < len(tasks)):
+        tee.write("".join(traceback.format_exception(failure)))
+        tee.write(f"the batch stopped ({type(failure).__name__}: {failure}); each run "
+                  "again alone\n")
         for st in streams:
             st.close()
         return [_execute_one(t, in_process, echo) for t in tasks]
-    wall = wallclock.perf_counter() - t0
     if failure is not None:
-        k = failure.scene_index
-        if k is None or not 0 <= k < len(tasks):
-            tee.write("".join(traceback.format_exception(failure)))
-            tee.write(f"the batch stopped (SimulationError: {failure}); each run again alone\n")
-            for st in streams:
-                st.close()
-            return [_execute_one(t, in_process, echo) for t in tasks]
-        error = f"SimulationError: {failure}"
+        failed = _outcome(ids[k], "failed", wall, f"{type(failure).__name__}: {failure}")
         streams[k].write("".join(traceback.format_exception(failure)))
-        streams[k].write(f"failed after {wall:.1f} s: {error}\n")
+        streams[k].write(f"failed after {wall:.1f} s: {failed['error']}\n")
         for j, st in enumerate(streams):
             if j != k:
                 st.write(f"the batch stopped at a failure of {ids[k]}; running again without "
@@ -703,22 +695,33 @@ def _execute_together(tasks: list[dict[str, Any]], in_process: bool,
         rest = [t for j, t in enumerate(tasks) if j != k]
         again = (_execute_together(rest, in_process, echo) if len(rest) > 1
                  else [_execute_one(t, in_process, echo) for t in rest])
-        failed = {"run_id": ids[k], "status": "failed", "error": error, "wall_time_s": wall,
-                  "readings": None}
         return again[:k] + [failed] + again[k:]
     outcomes = []
-    for t, path, st in zip(tasks, paths, streams):
-        outcome = {"run_id": t["run_id"], "status": "completed", "error": None,
-                   "wall_time_s": wall, "readings": None}
-        try:
-            outcome["readings"] = readings(load_run(path))
-        except Exception as exc:  # noqa: BLE001 - the run itself completed
-            outcome["error"] = f"reading the recording back failed: {type(exc).__name__}: {exc}"
+    for run_id, path, st in zip(ids, paths, streams):
+        outcome = _read_back(_outcome(run_id, "completed", wall), path)
         st.write(f"completed after {wall:.1f} s (the batch's wall time)"
                  + (f": {outcome['error']}" if outcome["error"] else "") + "\n")
         st.close()
         outcomes.append(outcome)
     return outcomes
+
+
+def _outcome(run_id: str, status: str, wall_time_s: float | None = None,
+             error: str | None = None) -> dict[str, Any]:
+    """What a worker reports of one run (:func:`execute_batch`)."""
+    return {"run_id": run_id, "status": status, "error": error, "wall_time_s": wall_time_s,
+            "readings": None}
+
+
+def _read_back(outcome: dict[str, Any], path: Path) -> dict[str, Any]:
+    """A completed run's table readings from its recording (an error if it does not read)."""
+    from analysis.io import load_run
+
+    try:
+        outcome["readings"] = readings(load_run(path))
+    except Exception as exc:  # noqa: BLE001 - the run itself completed
+        outcome["error"] = f"reading the recording back failed: {type(exc).__name__}: {exc}"
+    return outcome
 
 
 def _resumable(path: Path, scene) -> bool:
@@ -740,11 +743,8 @@ def _execute_one(task: dict[str, Any], in_process: bool, echo: bool) -> dict[str
     t0 = wallclock.perf_counter()
     stream = _LogStream(log, echo=sys.stderr if in_process and echo else None)
     stream.write(f"started {task['run_id']} on {socket.gethostname()} (pid {os.getpid()})\n")
-    outcome: dict[str, Any] = {"run_id": task["run_id"], "status": "failed", "error": None,
-                               "wall_time_s": None, "readings": None}
+    outcome = _outcome(task["run_id"], "failed")
     try:
-        from analysis.io import load_run
-
         from .scene import scene_from_dict
 
         scene = scene_from_dict(tomllib.loads(task["scene_toml"]))
@@ -761,10 +761,7 @@ def _execute_one(task: dict[str, Any], in_process: bool, echo: bool) -> dict[str
                 run_scene(scene, path, progress=True)
         outcome["wall_time_s"] = wallclock.perf_counter() - t0
         outcome["status"] = "completed"
-        try:
-            outcome["readings"] = readings(load_run(path))
-        except Exception as exc:  # noqa: BLE001 - the run itself completed
-            outcome["error"] = f"reading the recording back failed: {type(exc).__name__}: {exc}"
+        _read_back(outcome, path)
     except Exception as exc:  # noqa: BLE001 - reported, the sweep goes on
         outcome["wall_time_s"] = wallclock.perf_counter() - t0
         outcome["error"] = f"{type(exc).__name__}: {exc}"
