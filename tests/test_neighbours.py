@@ -10,8 +10,13 @@ A 60-grain bed is deposited in segments; after each one:
 At a few instants the bed is frozen (gravity and velocities zero, so that the next
 step detects contacts at exactly the given positions) and the engine's contacts are
 compared with a numpy clipping oracle over all pairs and the three walls.
+
+The gap stored with each listed pair (the contact loop skips a pair whose grains have
+moved less than it since the build) is checked as a lower bound of the two outlines'
+distance, and skipping is checked to change no result.
 """
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -21,6 +26,8 @@ import oracles
 from conftest import bed_scene
 from tigrain.engine import FLOOR, SYMMETRY, WALL, Engine
 from tigrain.scene import G
+from tigrain import simulation
+from tigrain.scene import load_scene
 from tigrain.simulation import Simulation
 
 
@@ -46,11 +53,49 @@ def check_neighbour_list(sim):
     radius = e.grain_radius.to_numpy()[0]
     skin = sim.params[0, Engine.P_SKIN]
     listed = listed_pairs(sim)
-    at_build = close_pairs(e.grain_ref.to_numpy()[0], radius, skin)
+    at_build = close_pairs(e.grain_ref.to_numpy()[0][:, :2], radius, skin)
     assert listed == at_build
     now = close_pairs(sim.snapshot(0).pos, radius)
     assert now <= listed, sorted(now - listed)
+    check_gaps(sim)
     return len(listed), len(now)
+
+
+def segment_distance(p, a, b):
+    """Distance of point p to segment a-b."""
+    d = b - a
+    t = np.clip(np.dot(p - a, d) / np.dot(d, d), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t * d))
+
+
+def polygon_distance(P, Q):
+    """Distance of two disjoint convex polygons (a vertex of one to an edge of the other)."""
+    best = np.inf
+    for A, B in ((P, Q), (Q, P)):
+        for p in A:
+            for k in range(len(B)):
+                best = min(best, segment_distance(p, B[k], B[(k + 1) % len(B)]))
+    return best
+
+
+def check_gaps(sim):
+    """Each listed pair's gap, at the outlines of the last build (reconstructed from
+    ``grain_ref``), is below the outlines' distance; it is negative for overlapping pairs."""
+    e = sim.engine
+    ref = e.grain_ref.to_numpy()[0]
+    verts = outlines(sim, ref[:, :2], ref[:, 2])
+    nbr, count, gap = e.nbr.to_numpy()[0], e.nbr_count.to_numpy()[0], e.nbr_gap.to_numpy()[0]
+    n_apart = 0
+    for i in range(len(count)):
+        for k in range(count[i]):
+            j = int(nbr[i, k])
+            overlap = oracles.area(oracles.clip_polygon(verts[i], verts[j])) > 0
+            if overlap:
+                assert gap[i, k] < 0.0, (i, j, gap[i, k])
+            elif gap[i, k] > 0.0:
+                n_apart += 1
+                assert gap[i, k] <= polygon_distance(verts[i], verts[j]), (i, j)
+    assert n_apart > 0
 
 
 def outlines(sim, pos, angle):
@@ -128,3 +173,32 @@ def test_neighbour_list_and_contacts_equal_brute_force_during_deposition(deposit
     assert max(touching) > 100 and max(listed) > max(touching)
     assert min(c[0] for c in contacts) >= 10 and max(c[0] for c in contacts) > 60
     assert min(c[1] for c in contacts) >= 3
+
+
+def test_skipping_the_pairs_apart_changes_no_result(monkeypatch):
+    """A bed deposited, statically loaded and loaded for two cycles holds the same bits
+    with the pair gaps on (pairs apart skipped) and off (every pair's circumcircles and
+    outlines tested), and the gaps did skip pairs."""
+    scene = load_scene("assets/scenes/quick.toml", ["protocol.max_time=0.5"])
+    layout_for = simulation.layout_for
+    finals = {}
+    for on in (True, False):
+        monkeypatch.setattr(simulation, "layout_for", lambda scenes, on=on: dataclasses.replace(
+            layout_for(scenes), pair_gaps=on))
+        sim = Simulation(scene)
+        assert sim.layout.pair_gaps is on
+        sim.setup()
+        sim.load_cycles(2)
+        e = sim.engine
+        finals[on] = {name: getattr(e, name).to_numpy() for name in (
+            "grain_q", "grain_v", "sleeper_q", "contact_other", "contact_fn", "contact_ut",
+            "event_count", "rebuilds")}
+        if on:  # pairs that the last step skipped
+            move = e.grain_move.to_numpy()[0]
+            nbr, count = e.nbr.to_numpy()[0], e.nbr_count.to_numpy()[0]
+            gap = e.nbr_gap.to_numpy()[0]
+            skipped = sum(move[i] + move[nbr[i, k]] < gap[i, k]
+                          for i in range(len(count)) for k in range(count[i]))
+            assert skipped > 0.2 * count.sum(), (skipped, count.sum())
+    for name, a in finals[True].items():
+        assert np.array_equal(a, finals[False][name]), name

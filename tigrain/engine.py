@@ -33,8 +33,8 @@ import numpy as np
 import taichi as ti
 
 from .contact_law import normal_force, tangential_force
-from .geometry import (cross2, overlap_polygon_halfplane, overlap_polygon_polygon, perp,
-                       separated_along)
+from .geometry import (cross2, edge_separation, overlap_polygon_halfplane,
+                       overlap_polygon_polygon, perp, separated_along)
 from .integrators import gear_correct, gear_predict, verlet_correct, verlet_predict
 
 vec2 = ti.math.vec2
@@ -110,6 +110,7 @@ class Layout:
     openings_capacity: int = 100000
     sample_capacity: int = 16
     schedule: str = "scene"  # "scene" (scene-serial) or "grain" (grain-parallel)
+    pair_gaps: bool = True  # skip pairs apart since the build (Engine.pair_gap); tests: off
 
 
 #: Per-step statistics a grain-parallel step gathers per scene (``Engine.step_stat``).
@@ -146,7 +147,9 @@ class Engine:
         self.grain_d4 = ti.Vector.field(3, f, shape=hd if L.gear_values >= 5 else (1, 1))
         self.grain_d5 = ti.Vector.field(3, f, shape=hd if L.gear_values >= 6 else (1, 1))
         self.grain_force = ti.Vector.field(3, f, shape=(S, N))  # fx, fy, torque
-        self.grain_ref = ti.Vector.field(2, f, shape=(S, N))  # position at neighbour build
+        self.grain_ref = ti.Vector.field(3, f, shape=(S, N))  # (x, y, angle) at neighbour build
+        # bound on any vertex's displacement since the neighbour build, m (each step)
+        self.grain_move = ti.field(f, shape=(S, N))
         # -- per-scene scalars written every step: one padded struct a scene ---------------
         # (scene-major arrays of them would put neighbouring scenes in one cache line,
         # and the threads of a batch would fight over it every step)
@@ -197,6 +200,8 @@ class Engine:
         # -- neighbour list and cell grid ---------------------------------------------------
         self.nbr = ti.field(ti.i32, shape=(S, N, NB))
         self.nbr_count = ti.field(ti.i32, shape=(S, N))
+        # a pair's separation at the build, less a margin (< 0: touching), m
+        self.nbr_gap = ti.field(f, shape=(S, N, NB))
         self.cell_count = ti.field(ti.i32, shape=(S, L.cells_x, L.cells_y))
         self.cell_item = ti.field(ti.i32, shape=(S, L.cells_x, L.cells_y, L.cell_capacity))
         # -- measurements ------------------------------------------------------------------
@@ -301,6 +306,16 @@ class Engine:
             b = self.grain_body[s, i, k]
             self.grain_rot[s, i, k] = vec2(c * b[0] - sn * b[1], sn * b[0] + c * b[1])
 
+    @ti.func
+    def moved(self, s, i):
+        """A bound on how far any vertex of grain i has moved since its neighbour build:
+        the centroid's displacement plus the circumradius times the turn (a vertex's chord
+        is shorter than its arc)."""
+        q = self.grain_q[s, i]
+        ref = self.grain_ref[s, i]
+        return ((vec2(q[0], q[1]) - vec2(ref[0], ref[1])).norm()
+                + self.grain_radius[s, i] * ti.abs(q[2] - ref[2]))
+
     # -- neighbour list (cell grid, O(N)) -----------------------------------------------
     @ti.func
     def grain_cell(self, s, i):
@@ -329,13 +344,28 @@ class Engine:
                 self.cell_count[s, cx, cy] = k + 1
         else:
             self.set_fail(s, FAIL_CELLS, i, k, 0.0)
-        q = self.grain_q[s, i]
-        self.grain_ref[s, i] = vec2(q[0], q[1])
+        self.grain_ref[s, i] = self.grain_q[s, i]
+        self.grain_move[s, i] = 0.0
+
+    @ti.func
+    def pair_gap(self, s, i, j, ci):
+        """The gap of grains i and j that the contact loop may trust until the next build,
+        m: their separation on the edge normals of both (a lower bound on their distance,
+        separating-axis theorem), less a margin of 1e-9 of the two circumradii; < 0 when
+        they touch or nearly do. The margin is far above the rounding of the projections
+        and of the overlap's clipping: while the two grains' vertices have moved less than
+        this in all (:meth:`moved`), the overlap would find no contact, so skipping the
+        pair changes no result."""
+        P = self.grain_polygon(s, i, ci)
+        Q = self.grain_polygon(s, j, ci)
+        gap = ti.max(edge_separation(P, Q), edge_separation(Q, P))
+        return gap - 1e-9 * (self.grain_radius[s, i] + self.grain_radius[s, j])
 
     @ti.func
     def list_neighbours(self, s, i):
         """Grain i's neighbour list: grains j > i of the 3 x 3 cells around it within the
-        two circumradii and the skin (each pair listed once, by its lower id)."""
+        two circumradii and the skin (each pair listed once, by its lower id), with each
+        pair's gap (:meth:`pair_gap`; the rotations must be current)."""
         skin = self.param[s, Engine.P_SKIN]
         q = self.grain_q[s, i]
         ci = vec2(q[0], q[1])
@@ -354,6 +384,7 @@ class Engine:
                         if (vec2(qj[0], qj[1]) - ci).norm_sqr() < reach * reach:
                             if n < self.layout.neighbours_per_grain:
                                 self.nbr[s, i, n] = j
+                                self.nbr_gap[s, i, n] = self.pair_gap(s, i, j, ci)
                                 n += 1
                             else:
                                 self.set_fail(s, FAIL_NEIGHBOURS, i, j, 0.0)
@@ -578,6 +609,7 @@ class Engine:
         mu = self.param[s, Engine.P_MU]
         # ---- candidate pairs: 0..nbr_count-1 neighbours, then the 4 boundaries ----------
         n_nbr = self.nbr_count[s, i]
+        move_i = self.grain_move[s, i]
         V = ti.static(self.layout.n_vertices)
         W = ti.static(max(V, 4))  # the sleeper as a W-gon: one polygon call site if W == V
         for c in range(n_nbr + 4):
@@ -601,15 +633,19 @@ class Engine:
             sleeper = False
             if c < n_nbr:
                 j = self.nbr[s, i, c]
-                cj = vec2(self.grain_q[s, j][0], self.grain_q[s, j][1])
-                reach = r_i + self.grain_radius[s, j]
-                if (cj - ci).norm_sqr() < reach * reach:
-                    Q = self.grain_polygon(s, j, ci)
-                    cq = cj - ci
-                    polygon = not separated_along(P, Q, cq)
-                    if polygon:
-                        m_j = self.grain_mass[s, j]
-                        m_red = m_i * m_j / (m_i + m_j)
+                # a pair apart at the build by more than its grains have moved since is
+                # skipped (pair_gap); then the circumcircles, then the line of centroids
+                if ti.static(not self.layout.pair_gaps) or (
+                        move_i + self.grain_move[s, j] >= self.nbr_gap[s, i, c]):
+                    cj = vec2(self.grain_q[s, j][0], self.grain_q[s, j][1])
+                    reach = r_i + self.grain_radius[s, j]
+                    if (cj - ci).norm_sqr() < reach * reach:
+                        Q = self.grain_polygon(s, j, ci)
+                        cq = cj - ci
+                        polygon = not separated_along(P, Q, cq)
+                        if polygon:
+                            m_j = self.grain_mass[s, j]
+                            m_red = m_i * m_j / (m_i + m_j)
             else:
                 b = c - n_nbr
                 j = N + b
@@ -741,6 +777,7 @@ class Engine:
             self.grain_q[s, i] = q
             self.grain_v[s, i] = v
         self.rotate(s, i)
+        self.grain_move[s, i] = self.moved(s, i)
 
     @ti.func
     def predict_sleeper(self, s, dt):
@@ -827,7 +864,8 @@ class Engine:
             self.grain_a[s, i] = a_new
         self.check_grain(s, i)
         q = self.grain_q[s, i]
-        if (vec2(q[0], q[1]) - self.grain_ref[s, i]).norm_sqr() > half_skin2:
+        ref = self.grain_ref[s, i]
+        if (vec2(q[0], q[1]) - vec2(ref[0], ref[1])).norm_sqr() > half_skin2:
             self.rebuild[s] = 1  # (grain schedule: every writer writes 1)
 
     @ti.func
@@ -1175,9 +1213,9 @@ class Engine:
     def prepare(self):
         """Neighbour lists, rotations and accelerations consistent with the current state."""
         for s in range(self.layout.n_scenes):
-            self.build_neighbours(s)
             for i in range(self.layout.n_grains):
                 self.rotate(s, i)
+            self.build_neighbours(s)  # (the pair gaps need the rotations)
 
     @ti.kernel
     def elastic_energy(self, out: ti.types.ndarray(dtype=ti.f64, ndim=1)):
@@ -1214,14 +1252,14 @@ class Engine:
     # host side
     # ==================================================================================
     #: version of the state's layout (field shapes): part of cache keys
-    STATE_VERSION = 3
+    STATE_VERSION = 4
     #: fields that make up the state of a run (checkpoints)
     STATE_FIELDS = ("param", "grain_body", "grain_rot", "grain_mass", "grain_inertia",
                     "grain_radius", "grain_q", "grain_v", "grain_a", "grain_d3", "grain_d4",
                     "grain_d5", "grain_ref", "sleeper_q", "sleeper_v", "sleeper_a",
                     "sleeper_d3", "sleeper_d4", "sleeper_d5", "contact_other",
                     "contact_count", "contact_ut", "contact_work", "contact_age", "contact_point",
-                    "contact_fn", "contact_ft", "contact_depth", "nbr", "nbr_count",
+                    "contact_fn", "contact_ft", "contact_depth", "nbr", "nbr_count", "nbr_gap",
                     "rebuild", "rebuilds", "time", "steps", "acc", "energy_acc")
 
     def state_arrays(self) -> dict:
@@ -1248,6 +1286,8 @@ class Engine:
                 raise ValueError(f"checkpoint field {name} has shape {a.shape}, "
                                  f"engine expects {current.shape}")
             fld.from_numpy(np.asarray(a).astype(current.dtype, copy=False))
+        if "nbr_gap" in kept or "grain_ref" in kept:
+            self.nbr_gap.fill(-1.0)  # no pair skipped until the next build
         return kept
 
     def reset_accumulators(self, scenes=None):

@@ -94,6 +94,28 @@ def separated_along(P: ti.template(), Q: ti.template(), axis):
 
 
 @ti.func
+def edge_separation(P: ti.template(), Q: ti.template()):
+    """The largest gap between Q and P along the outward normals of P's edges, m: the
+    distance of Q's nearest vertex beyond an edge line of P, maximised over P's edges
+    (negative when no edge line of P has all of Q beyond it). With the same of Q's
+    edges, a lower bound on the distance of two convex polygons (separating axes).
+    Runtime loops: it runs at neighbour builds only. Zero-length edges (padding) count
+    for nothing."""
+    npv = ti.static(P.n)
+    best = -1e30
+    for m in range(npv):
+        p0 = vec2(P[m, 0], P[m, 1])
+        e = vec2(P[(m + 1) % npv, 0], P[(m + 1) % npv, 1]) - p0
+        length = e.norm()
+        if length > 0.0:
+            inside = -1e30  # the largest side value of Q's vertices (> 0: inside)
+            for k in range(Q.n):
+                inside = ti.max(inside, cross2(e, vec2(Q[k, 0], Q[k, 1]) - p0))
+            best = ti.max(best, -inside / length)
+    return best
+
+
+@ti.func
 def clip_segment_halfplane(a, b, wall_n, wall_c):
     """Interval of segment a->b inside the wall region ``dot(wall_n, p) >= wall_c``."""
     d = b - a
