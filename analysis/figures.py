@@ -36,7 +36,7 @@ from matplotlib.patches import Rectangle
 from .causality import GrangerResult, design_matrices
 from .fields import MapGrid, default_cell
 from .io import Field
-from .settlement import LawFit, TransitionFit, fit_log_law, fit_transition
+from .settlement import LawFit, StepFit, TransitionFit, fit_log_law, fit_step, fit_transition
 from .summary import cycle_series
 
 __all__ = [
@@ -383,19 +383,25 @@ def _usable(summaries, acc_key: str) -> list[Mapping[str, Any]]:
 
 def transition_fits(summaries: Sequence[Mapping[str, Any]], acc_key: str = "acc_median_g",
                     group_key: str | None = "width_fraction", min_runs: int = 4,
-                    weighted: bool = False) -> dict[Any, TransitionFit | str]:
-    """Hinge fit of ``B`` against acceleration for each confinement group.
+                    weighted: bool = False, model: str = "hinge",
+                    ) -> dict[Any, TransitionFit | StepFit | str]:
+    """Fit of ``B`` against acceleration for each confinement group: ``model="hinge"``
+    (:func:`analysis.settlement.fit_transition`) or ``"step"``
+    (:func:`analysis.settlement.fit_step`).
 
-    Returns ``{group value: TransitionFit}``, or the reason (a string) for a group where
-    the fit cannot run (fewer than ``min_runs`` runs or 4 distinct accelerations).
-    ``weighted=True`` weighs runs by ``1 / se_B_hac^2`` (relative weights; see
-    :func:`analysis.settlement.fit_transition`); the default weighs them equally, as the
-    scatter between runs is usually larger than each run's own error.
+    Returns ``{group value: fit}``, or the reason (a string) for a group where the fit
+    cannot run (fewer than ``min_runs`` runs, or too few distinct accelerations).
+    ``weighted=True`` weighs runs by ``1 / se_B_hac^2`` (relative weights); the default
+    weighs them equally, as the scatter between runs is usually larger than each run's own
+    error.
     """
-    out: dict[Any, TransitionFit | str] = {}
+    fitter = {"hinge": fit_transition, "step": fit_step}.get(model)
+    if fitter is None:
+        raise ValueError(f"model must be 'hinge' or 'step', got {model!r}")
+    out: dict[Any, TransitionFit | StepFit | str] = {}
     for key, group in _groups(_usable(summaries, acc_key), group_key).items():
         if len(group) < min_runs:
-            out[key] = f"{len(group)} run(s) with a log-law fit, the hinge needs {min_runs}"
+            out[key] = f"{len(group)} run(s) with a log-law fit, the {model} needs {min_runs}"
             continue
         acc = np.array([s[acc_key] for s in group], dtype=float)
         B = np.array([s["B"] for s in group], dtype=float)
@@ -405,7 +411,7 @@ def transition_fits(summaries: Sequence[Mapping[str, Any]], acc_key: str = "acc_
             if np.all(np.isfinite(se) & (se > 0)):
                 kwargs["se_B"] = se
         try:
-            out[key] = fit_transition(acc, B, **kwargs)
+            out[key] = fitter(acc, B, **kwargs)
         except ValueError as exc:
             out[key] = str(exc)
     return out
@@ -415,7 +421,8 @@ def plot_B_acceleration(summaries: Sequence[Mapping[str, Any]], acc_key: str = "
                         group_key: str | None = "width_fraction",
                         fits: Mapping[Any, TransitionFit | str] | None = None,
                         transition: bool = True, min_runs: int = 4,
-                        reference_g: float | None = 1.4) -> Figure:
+                        reference_g: float | None = 1.4,
+                        steps: Mapping[Any, StepFit | str] | None = None) -> Figure:
     """Paper figure ``ouv_B_Acc``: settlement speed ``B`` (mm) against peak acceleration (g).
 
     ``summaries`` are :func:`analysis.summary.summarize_run` dicts (``B``, ``se_B_hac`` in m,
@@ -423,8 +430,9 @@ def plot_B_acceleration(summaries: Sequence[Mapping[str, Any]], acc_key: str = "
     of the peak ``|a|``). Runs are grouped by ``group_key`` (the sleeper width fraction:
     0.5 partially, 1.0 fully confined); error bars are the Newey-West errors of ``B``. With
     ``transition`` and at least ``min_runs`` runs in a group, its hinge fit
-    (:func:`transition_fits`, or ``fits``) is drawn with the breakpoint and its interval.
-    ``reference_g`` marks the paper's transition (1.4 g); None leaves it out.
+    (:func:`transition_fits`, or ``fits``) is drawn with the breakpoint and its interval;
+    ``steps`` (``transition_fits(..., model="step")``) adds each group's step fit, dotted,
+    with its threshold's bootstrap interval. ``reference_g`` marks the paper's transition (1.4 g); None leaves it out.
     """
     usable = _usable(summaries, acc_key)
     if fits is None and transition:
@@ -454,6 +462,17 @@ def plot_B_acceleration(summaries: Sequence[Mapping[str, Any]], acc_key: str = "
                            f"slopes {fit.slope_below * MM:.3g} / {fit.slope_above * MM:.3g} mm/g"))
             ax.axvline(fit.breakpoint, color=color, lw=0.8, ls="--")
             ax.axvspan(lo, hi, color=color, alpha=0.08)
+        step = (steps or {}).get(key)
+        if isinstance(step, StepFit):
+            aa = np.sort(np.concatenate((np.linspace(acc.min(), acc.max(), 200),
+                                         [step.threshold, np.nextafter(step.threshold, -np.inf)])))
+            lo, hi = step.threshold_interval
+            interval = (f"; {100 * step.level:.0f} %: {lo:.3g}-{hi:.3g}"
+                        if np.isfinite(lo) else "")
+            ax.plot(aa, step.predict(aa) * MM, ":", color=color, lw=1.6,
+                    label=(f"step: at {step.threshold:.3g} g (gap {step.gap[0]:.3g}-"
+                           f"{step.gap[1]:.3g}{interval}); B {step.level_below * MM:.3g} / "
+                           f"{step.level_above * MM:.3g} mm"))
     if reference_g is not None and usable:
         ax.axvline(reference_g, color="0.5", lw=0.8, ls=":", label=f"paper: transition near {reference_g:g} g")
     ax.set_xlabel({"acc_median_g": "peak acceleration (median over cycles of peak |a|), g",

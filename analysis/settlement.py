@@ -7,8 +7,9 @@ The paper describes the per-cycle settlement under the sleeper with the logarith
 where ``B`` (the settlement speed, m per e-fold of cycles) is then plotted against the peak
 sleeper acceleration, with a sharp rise near 1.4 g for partially confined beds. This module
 fits that law with classical and autocorrelation-robust (Newey-West) standard errors, two
-competing laws for comparison by AIC, and the two-segment (hinge) transition of ``B``
-against acceleration.
+competing laws for comparison by AIC, and two shapes of the transition of ``B`` against
+acceleration: a continuous two-segment line (hinge, :func:`fit_transition`) and a step
+between two levels (:func:`fit_step`).
 
 Laws (``LawFit.law``):
 
@@ -45,6 +46,8 @@ __all__ = [
     "fit_shenton",
     "compare_laws",
     "fit_transition",
+    "StepFit",
+    "fit_step",
 ]
 
 #: Exponent of the first term of Shenton's law ``h = K1 n^0.2 + K2 n``.
@@ -478,6 +481,25 @@ class TransitionFit:
         return self.value + np.where(d < 0, self.slope_below, self.slope_above) * d
 
 
+def _run_weights(acc: np.ndarray, weights, se_B) -> np.ndarray:
+    """The runs' relative weights from ``weights`` or ``se_B`` (at most one; default ones)."""
+    if weights is not None and se_B is not None:
+        raise ValueError("give at most one of weights and se_B")
+    if se_B is not None:
+        se_B = v.finite_vector("se_B", se_B)
+        v.same_length(acc=acc, se_B=se_B)
+        if np.any(se_B <= 0):
+            raise ValueError("se_B must be > 0 everywhere")
+        return 1.0 / se_B**2
+    if weights is None:
+        return np.ones_like(acc)
+    weights = v.finite_vector("weights", weights)
+    v.same_length(acc=acc, weights=weights)
+    if np.any(weights <= 0):
+        raise ValueError("weights must be > 0 everywhere")
+    return weights
+
+
 def _hinge_design(acc: np.ndarray, c: float) -> np.ndarray:
     # Columns [1, a - c, max(a - c, 0)]: value at c, slope below, slope change.
     d = acc - c
@@ -566,21 +588,7 @@ def fit_transition(
     v.same_length(acc=acc, B=B)
     level = v.probability("level", level)
     n_grid = v.positive_int("n_grid", n_grid)
-    if weights is not None and se_B is not None:
-        raise ValueError("give at most one of weights and se_B")
-    if se_B is not None:
-        se_B = v.finite_vector("se_B", se_B)
-        v.same_length(acc=acc, se_B=se_B)
-        if np.any(se_B <= 0):
-            raise ValueError("se_B must be > 0 everywhere")
-        weights = 1.0 / se_B**2
-    if weights is None:
-        weights = np.ones_like(acc)
-    else:
-        weights = v.finite_vector("weights", weights)
-        v.same_length(acc=acc, weights=weights)
-        if np.any(weights <= 0):
-            raise ValueError("weights must be > 0 everywhere")
+    weights = _run_weights(acc, weights, se_B)
     sorted_acc = np.unique(acc)
     if sorted_acc.size < 4:
         raise ValueError(f"need at least 4 distinct accelerations, got {sorted_acc.size}")
@@ -645,4 +653,194 @@ def fit_transition(
         wrss=float(np.sum(weights * resid**2)),
         profile_breakpoints=grid,
         profile_lr=lr,
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# A step between two levels
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StepFit:
+    """Step fit ``B(a)`` of settlement speed against acceleration: ``B = level_below`` for
+    ``a < threshold``, ``B = level_above`` for ``a >= threshold``.
+
+    Least squares cannot place a step between two neighbouring accelerations: any threshold
+    in the gap between the split's last run below and first run above fits equally well.
+    ``gap`` is that range, ``threshold`` its middle.
+
+    Attributes
+    ----------
+    threshold : float
+        Middle of ``gap`` (unit of ``acc``, g).
+    gap : tuple of float
+        ``(largest acceleration below, smallest at or above)`` of the optimal split.
+    threshold_interval : tuple of float
+        Percentile interval at ``level`` of the threshold over a case bootstrap (runs drawn
+        with replacement, the step refitted), or ``(nan, nan)`` with ``n_boot = 0``.
+    level : float
+        Confidence level of ``threshold_interval``.
+    level_below, level_above : float
+        The two levels of ``B`` (weighted means of the runs on each side).
+    se_below, se_above : float
+        Their standard errors, with the noise scale estimated from the residuals
+        (``WRSS / (N - 3)``: two levels and the threshold).
+    n_below, n_above : int
+        Runs on each side.
+    r2 : float
+        ``1 - WRSS / WRSS_0``, ``WRSS_0`` that of one level for all runs.
+    wrss : float
+        Weighted residual sum of squares (comparable with :attr:`TransitionFit.wrss` for the
+        same runs and weights; the hinge has one parameter more).
+    n_boot : int
+        Bootstrap resamples that could be refitted (both sides populated).
+    acc, B, weights, fitted, residuals : ndarray, shape (N,)
+        The data, the weights (ones when none were given), fitted values and ``B - fitted``.
+    """
+
+    threshold: float
+    gap: tuple[float, float]
+    threshold_interval: tuple[float, float]
+    level: float
+    level_below: float
+    level_above: float
+    se_below: float
+    se_above: float
+    n_below: int
+    n_above: int
+    r2: float
+    wrss: float
+    n_boot: int
+    acc: np.ndarray
+    B: np.ndarray
+    weights: np.ndarray
+    fitted: np.ndarray
+    residuals: np.ndarray
+
+    def predict(self, acc) -> np.ndarray:
+        """Fitted step evaluated at accelerations ``acc`` (g)."""
+        a = np.asarray(acc, dtype=np.float64)
+        return np.where(a < self.threshold, self.level_below, self.level_above)
+
+
+def _best_split(acc: np.ndarray, B: np.ndarray, w: np.ndarray, min_side: int):
+    """The least-squares split of runs sorted by ``acc``: ``(k, wrss, sorted acc)`` with
+    the first ``k`` sorted runs below, or None when no split between distinct accelerations leaves
+    ``min_side`` runs on each side."""
+    order = np.argsort(acc, kind="stable")
+    a, y, ww = acc[order], B[order], w[order]
+    cw, cy, cyy = np.cumsum(ww), np.cumsum(ww * y), np.cumsum(ww * y * y)
+    k = np.arange(1, a.size)  # candidate sizes of the lower side
+    ok = (a[k] > a[k - 1]) & (k >= min_side) & (a.size - k >= min_side)
+    if not np.any(ok):
+        return None
+    k = k[ok]
+    w_lo, y_lo, yy_lo = cw[k - 1], cy[k - 1], cyy[k - 1]
+    w_hi, y_hi, yy_hi = cw[-1] - w_lo, cy[-1] - y_lo, cyy[-1] - yy_lo
+    wrss = (yy_lo - y_lo**2 / w_lo) + (yy_hi - y_hi**2 / w_hi)
+    best = int(np.argmin(wrss))
+    return int(k[best]), float(max(wrss[best], 0.0)), a
+
+
+def fit_step(
+    acc,
+    B,
+    weights=None,
+    se_B=None,
+    level: float = 0.95,
+    n_boot: int = 2000,
+    min_side: int = 2,
+    seed: int = 0,
+) -> StepFit:
+    """Fit a step of settlement speed between two levels at a threshold acceleration.
+
+    The model is ``B = b_below`` for ``a < c`` and ``B = b_above`` for ``a >= c``: the shape
+    of a transition where the bed either stays put or gives way, which a continuous hinge
+    (:func:`fit_transition`) smears over the gap. The split is the weighted least-squares
+    optimum over every split between distinct accelerations with at least ``min_side``
+    runs a side (exhaustive: the residual sum is piecewise constant in ``c``).
+
+    Parameters
+    ----------
+    acc : array_like, shape (N,)
+        Peak sleeper accelerations in g, one per run (N >= 2 min_side).
+    B : array_like, shape (N,)
+        Settlement speeds ``B`` of the log law, one per run.
+    weights : array_like, shape (N,), optional
+        Relative weights (> 0), typically ``1 / se_B^2``; default: all ones.
+    se_B : array_like, shape (N,), optional
+        Standard errors of ``B`` (> 0); shorthand for ``weights = 1 / se_B^2``.
+    level : float, default 0.95
+        Confidence level of the bootstrap interval of the threshold.
+    n_boot : int, default 2000
+        Bootstrap resamples (0: no interval).
+    min_side : int, default 2
+        Fewest runs on either side of the step.
+    seed : int, default 0
+        Seed of the bootstrap's generator (the fit is reproducible).
+
+    Returns
+    -------
+    StepFit
+    """
+    acc = v.finite_vector("acc", acc, min_length=2)
+    B = v.finite_vector("B", B, min_length=2)
+    v.same_length(acc=acc, B=B)
+    level = v.probability("level", level)
+    n_boot = v.nonnegative_int("n_boot", n_boot)
+    min_side = v.positive_int("min_side", min_side)
+    weights = _run_weights(acc, weights, se_B)
+    split = _best_split(acc, B, weights, min_side)
+    if split is None:
+        raise ValueError(f"no split of the {acc.size} runs leaves {min_side} run(s) on each "
+                         f"side between distinct accelerations")
+    k, wrss, a_sorted = split
+    gap = (float(a_sorted[k - 1]), float(a_sorted[k]))
+    c = 0.5 * (gap[0] + gap[1])
+    below = acc < c
+    w_lo, w_hi = weights[below], weights[~below]
+    b_lo = float(np.sum(w_lo * B[below]) / np.sum(w_lo))
+    b_hi = float(np.sum(w_hi * B[~below]) / np.sum(w_hi))
+    fitted = np.where(below, b_lo, b_hi)
+    resid = B - fitted
+    s2 = wrss / max(acc.size - 3, 1)
+    mean = np.sum(weights * B) / np.sum(weights)
+    wrss0 = float(np.sum(weights * (B - mean) ** 2))
+
+    interval = (float("nan"), float("nan"))
+    used = 0
+    if n_boot > 0:
+        rng = np.random.default_rng(seed)
+        cs = []
+        for _ in range(n_boot):
+            idx = rng.integers(0, acc.size, acc.size)
+            sp = _best_split(acc[idx], B[idx], weights[idx], min_side)
+            if sp is not None:
+                kb, _, ab = sp
+                cs.append(0.5 * (ab[kb - 1] + ab[kb]))
+        used = len(cs)
+        if used:
+            q = 0.5 * (1.0 - level)
+            lo, hi = np.quantile(cs, [q, 1.0 - q])
+            interval = (float(lo), float(hi))
+    return StepFit(
+        threshold=c,
+        gap=gap,
+        threshold_interval=interval,
+        level=level,
+        level_below=b_lo,
+        level_above=b_hi,
+        se_below=float(np.sqrt(s2 / np.sum(w_lo))),
+        se_above=float(np.sqrt(s2 / np.sum(w_hi))),
+        n_below=int(below.sum()),
+        n_above=int((~below).sum()),
+        r2=float(1.0 - wrss / wrss0) if wrss0 > 0 else 1.0,
+        wrss=float(np.sum(weights * resid**2)),
+        n_boot=used,
+        acc=acc,
+        B=B,
+        weights=weights,
+        fitted=fitted,
+        residuals=resid,
     )

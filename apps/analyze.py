@@ -233,10 +233,18 @@ def _stems(paths: list[Path]) -> list[str]:
 
 def _format_transition(key, fit, acc_label: str) -> str:
     from analysis.figures import group_label
-    from analysis.settlement import TransitionFit
+    from analysis.settlement import StepFit, TransitionFit
 
+    if isinstance(fit, StepFit):
+        lo, hi = fit.threshold_interval
+        return (f"   {group_label(key)}: step at {fit.threshold:.3g} g (between runs at "
+                f"{fit.gap[0]:.3g} and {fit.gap[1]:.3g} g; bootstrap {100 * fit.level:.0f} % "
+                f"interval {lo:.3g} .. {hi:.3g}); B = {fit.level_below * 1e3:.3g} +- "
+                f"{fit.se_below * 1e3:.2g} mm below ({fit.n_below} runs), "
+                f"{fit.level_above * 1e3:.3g} +- {fit.se_above * 1e3:.2g} mm above "
+                f"({fit.n_above} runs); r2 {fit.r2:.2f} [{acc_label}]")
     if not isinstance(fit, TransitionFit):
-        return f"   {group_label(key)}: no hinge fit ({fit})"
+        return f"   {group_label(key)}: no fit ({fit})"
     lo, hi = fit.breakpoint_interval
     bound = " (interval reaches the search range: only a bound)" if fit.interval_at_bound else ""
     return (f"   {group_label(key)}: breakpoint {fit.breakpoint:.3g} g "
@@ -282,13 +290,17 @@ def main(args: argparse.Namespace) -> int:
         from analysis.figures import transition_fits
 
         hinge = transition_fits(summaries, acc_key=acc_key)
+        steps = transition_fits(summaries, acc_key=acc_key, model="step")
         print(f"\nTransition of B with acceleration (hinge fit, {acc_key}):")
         for key, fit in hinge.items():
             print(_format_transition(key, fit, acc_key))
         if not hinge:
             print("   no run has both a log-law fit and an acceleration")
+        print(f"Step of B with acceleration (two levels, {acc_key}):")
+        for key, fit in steps.items():
+            print(_format_transition(key, fit, acc_key))
     else:
-        hinge = None
+        hinge = steps = None
 
     if not args.no_figures:
         from analysis import figures
@@ -300,7 +312,7 @@ def main(args: argparse.Namespace) -> int:
             written.append(Path(figures.save(fig, out / f"{stem}_contacts.png")))
         if len(runs) > 1:
             fig = figures.plot_B_acceleration(summaries, acc_key=acc_key, fits=hinge,
-                                              transition=hinge is not None)
+                                              transition=hinge is not None, steps=steps)
             written.append(Path(figures.save(fig, out / "B_acceleration.png")))
 
     print(f"\nwritten to {out}: {', '.join(p.name for p in written)}")

@@ -12,6 +12,7 @@ from analysis.settlement import (
     fit_log_law,
     fit_power_law,
     fit_shenton,
+    fit_step,
     fit_transition,
 )
 
@@ -231,3 +232,100 @@ def test_transition_weights():
 def test_transition_bad_input(kwargs, match):
     with pytest.raises(ValueError, match=match):
         fit_transition(**kwargs)
+
+
+# ---- the step between two levels -------------------------------------------------------
+
+
+def step_data(seed, n_runs=40, c=2.4, low=0.2, high=4.0, noise=0.5):
+    rng = np.random.default_rng(seed)
+    acc = rng.uniform(0.5, 5.0, n_runs)
+    return acc, np.where(acc < c, low, high) + rng.normal(0.0, noise, n_runs)
+
+
+def brute_force_split(acc, B, w, min_side=2):
+    """Weighted RSS of every threshold between distinct accelerations (no cumulative sums)."""
+    best = (np.inf, None)
+    a = np.unique(acc)
+    for lo, hi in zip(a[:-1], a[1:]):
+        below = acc <= lo
+        if below.sum() < min_side or (~below).sum() < min_side:
+            continue
+        rss = 0.0
+        for side in (below, ~below):
+            m = np.sum(w[side] * B[side]) / np.sum(w[side])
+            rss += np.sum(w[side] * (B[side] - m) ** 2)
+        best = min(best, (rss, (lo, hi)))
+    return best
+
+
+def test_step_recovers_threshold_and_levels():
+    acc, B = step_data(seed=4)
+    fit = fit_step(acc, B)
+    assert fit.gap[0] < 2.4 <= fit.gap[1] + 0.15  # the split sits at the true step
+    assert fit.gap[0] <= fit.threshold <= fit.gap[1]
+    lo, hi = fit.threshold_interval
+    assert lo <= 2.4 <= hi and hi - lo < 1.0
+    assert abs(fit.level_below - 0.2) < 4 * fit.se_below
+    assert abs(fit.level_above - 4.0) < 4 * fit.se_above
+    assert fit.n_below + fit.n_above == 40 and fit.n_below == np.sum(acc < fit.threshold)
+    assert fit.r2 > 0.9 and fit.n_boot == 2000
+    np.testing.assert_allclose(fit.predict(acc), fit.fitted)
+    np.testing.assert_allclose(fit.residuals, B - fit.fitted)
+
+
+def test_step_is_the_least_squares_split():
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        acc = np.round(rng.uniform(0.0, 4.0, 25), 1)  # ties: splits only between values
+        B = rng.normal(0.0, 1.0, 25) + (acc > rng.uniform(1, 3))
+        w = rng.uniform(0.5, 2.0, 25)
+        fit = fit_step(acc, B, weights=w, n_boot=0)
+        rss, gap = brute_force_split(acc, B, w)
+        assert fit.wrss == pytest.approx(rss, rel=1e-9, abs=1e-12)
+        assert fit.gap == gap
+        assert np.isnan(fit.threshold_interval[0]) and fit.n_boot == 0
+
+
+def test_step_exact_data_and_weights():
+    acc = np.array([0.5, 1.0, 1.5, 2.0, 3.0, 3.5, 4.0])
+    B = np.where(acc < 2.5, 1.0, 5.0)
+    fit = fit_step(acc, B, n_boot=200)
+    assert fit.gap == (2.0, 3.0) and fit.threshold == 2.5
+    assert fit.level_below == 1.0 and fit.level_above == 5.0
+    assert fit.wrss == 0.0 and fit.r2 == 1.0
+    # a resample's step lies between its highest run below and lowest above, (0.5 + 3) / 2
+    # to (2 + 4) / 2, but for the few resamples of one level only (any split fits them:
+    # the first is taken), within the lows (from 0.75) or the highs (up to 3.75)
+    lo, hi = fit.threshold_interval
+    assert 0.75 <= lo <= 2.5 <= hi <= 3.75
+    # integer weights act as repeated runs; se_B is the shorthand for 1 / se^2
+    noisy = B + np.array([0.1, -0.2, 0.05, 0.3, -0.1, 0.2, -0.3])
+    k = np.array([1, 2, 1, 3, 1, 2, 1])
+    by_w = fit_step(acc, noisy, weights=k, n_boot=0)
+    by_rep = fit_step(np.repeat(acc, k), np.repeat(noisy, k), n_boot=0)
+    assert by_w.threshold == by_rep.threshold
+    assert by_w.level_below == pytest.approx(by_rep.level_below)
+    assert by_w.level_above == pytest.approx(by_rep.level_above)
+    by_se = fit_step(acc, noisy, se_B=1.0 / np.sqrt(k), n_boot=0)
+    assert by_se.level_below == pytest.approx(by_w.level_below)
+    # reproducible bootstrap
+    a, b = step_data(seed=2)
+    assert fit_step(a, b, seed=3).threshold_interval == fit_step(a, b, seed=3).threshold_interval
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(acc=[1.0, 2.0, 3.0], B=[1.0, 2.0, 3.0]), "no split"),
+        (dict(acc=[1.0, 1.0, 1.0, 2.0], B=[1.0, 2.0, 3.0, 4.0]), "no split"),
+        (dict(acc=[1.0, 2.0, 3.0, 4.0], B=[1.0, 2.0, 3.0]), "mismatched lengths"),
+        (dict(acc=[1.0, 2.0, np.nan, 4.0], B=[1.0, 2.0, 3.0, 4.0]), "finite"),
+        (dict(acc=[1.0, 2.0, 3.0, 4.0], B=[1.0, 2.0, 3.0, 4.0], n_boot=-1), "n_boot"),
+        (dict(acc=[1.0, 2.0, 3.0, 4.0], B=[1.0, 2.0, 3.0, 4.0], min_side=0), "min_side"),
+        (dict(acc=[1.0, 2.0, 3.0, 4.0], B=[1.0, 2.0, 3.0, 4.0], weights=[1, 1, -1, 1]), "> 0"),
+    ],
+)
+def test_step_bad_input(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        fit_step(**kwargs)

@@ -174,6 +174,17 @@ def test_B_acceleration_transition_on_synthetic_summaries(tmp_path):
     assert any(lab.startswith("hinge: a_c = 1.4") for lab in labels)
     assert any("no hinge fit" in lab for lab in labels)
     assert _is_png(Path(figures.save(fig, tmp_path / "B.png")))
+    # the step model: levels either side of one threshold, drawn and printed
+    steps = figures.transition_fits(summaries, model="step")
+    assert 1.4 < steps[0.5].threshold < 2.2 and steps[0.5].level_above > steps[0.5].level_below
+    assert "needs 4" in steps[1.0]
+    line = _format_transition(0.5, steps[0.5], "acc_median_g")
+    assert line.startswith("   partially confined") and "step at" in line
+    fig = figures.plot_B_acceleration(summaries, fits=fits, steps=steps)
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert any(lab.startswith("step: at ") for lab in labels)
+    with pytest.raises(ValueError, match="model must be"):
+        figures.transition_fits(summaries, model="sigmoid")
 
 
 def test_model_estimates_from_granger_match_a_least_squares_refit(paper_run):

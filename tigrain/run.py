@@ -391,9 +391,10 @@ class _Collector(Observer):
             self.openings += len(t)
 
 
-#: Identifies a checkpoint of :func:`run_scene`, and its layout version.
+#: Identifies a checkpoint of :func:`run_scene`, and its layout version (the engine's
+#: state layout, :attr:`tigrain.engine.Engine.STATE_VERSION`: 4 added the pair gaps).
 CHECKPOINT_KIND = "tigrain run checkpoint"
-CHECKPOINT_FORMAT = 1
+CHECKPOINT_FORMAT = 2
 
 #: Bytes hashed at each end of the recording's kept part to tie a checkpoint to its file.
 _FINGERPRINT_BYTES = 1 << 16
