@@ -95,7 +95,18 @@ for key, fit in fits.items():
               f"slopes {fit.slope_below * 1e3:.3g} and {fit.slope_above * 1e3:.3g} mm/g (paper: transition near 1.4 g)")
     else:
         print(f"{figures.group_label(key)}: no transition fit ({fit})")
-fig_B = figures.plot_B_acceleration(summaries, acc_key=ACC, fits=fits)
+# The step model: B at two levels either side of one acceleration (a bed that holds or
+# gives way); the hinge above smears a step over the gap between the two groups of runs.
+steps = figures.transition_fits(summaries, acc_key=ACC, min_runs=4, model="step")
+for key, step in steps.items():
+    if isinstance(step, str):
+        print(f"{figures.group_label(key)}: no step fit ({step})")
+        continue
+    lo, hi = step.threshold_interval
+    print(f"{figures.group_label(key)}: step at {step.threshold:.3g} g (between runs at {step.gap[0]:.3g} and "
+          f"{step.gap[1]:.3g} g; bootstrap {100 * step.level:.0f} %: {lo:.3g}-{hi:.3g}); B = "
+          f"{step.level_below * 1e3:.3g} mm below, {step.level_above * 1e3:.3g} mm above")
+fig_B = figures.plot_B_acceleration(summaries, acc_key=ACC, fits=fits, steps=steps)
 figures.save(fig_B, FIGURES / "B_acceleration.png")
 fig_B
 
