@@ -253,6 +253,36 @@ def _format_transition(key, fit, acc_label: str) -> str:
             f"{fit.slope_above * 1e3:.3g} +- {fit.se_slope_above * 1e3:.2g} mm/g above [{acc_label}]")
 
 
+def _transition_rows(hinge: dict, steps: dict, acc_key: str) -> list[dict[str, Any]]:
+    """One row a confinement group and model (B in m, accelerations in g); a group whose
+    fit could not run keeps its row with the reason."""
+    from analysis.settlement import StepFit, TransitionFit
+
+    rows = []
+    for model, fits in (("hinge", hinge), ("step", steps)):
+        for key, fit in fits.items():
+            row: dict[str, Any] = {"width_fraction": key, "model": model, "acc_key": acc_key}
+            if isinstance(fit, TransitionFit):
+                row.update(acc_c_g=fit.breakpoint, interval_lo_g=fit.breakpoint_interval[0],
+                           interval_hi_g=fit.breakpoint_interval[1], level=fit.level,
+                           interval_at_bound=fit.interval_at_bound, n_runs=fit.acc.size,
+                           slope_below=fit.slope_below, se_slope_below=fit.se_slope_below,
+                           slope_above=fit.slope_above, se_slope_above=fit.se_slope_above,
+                           value_at_c=fit.value, wrss=fit.wrss)
+            elif isinstance(fit, StepFit):
+                row.update(acc_c_g=fit.threshold, interval_lo_g=fit.threshold_interval[0],
+                           interval_hi_g=fit.threshold_interval[1], level=fit.level,
+                           gap_lo_g=fit.gap[0], gap_hi_g=fit.gap[1], n_runs=fit.acc.size,
+                           level_below=fit.level_below, se_below=fit.se_below,
+                           n_below=fit.n_below, level_above=fit.level_above,
+                           se_above=fit.se_above, n_above=fit.n_above, r2=fit.r2,
+                           wrss=fit.wrss)
+            else:
+                row["error"] = fit
+            rows.append(row)
+    return rows
+
+
 def main(args: argparse.Namespace) -> int:
     paths = expand_runs(args.runs)
     runs = [_load(p) for p in paths]
@@ -299,6 +329,9 @@ def main(args: argparse.Namespace) -> int:
         print(f"Step of B with acceleration (two levels, {acc_key}):")
         for key, fit in steps.items():
             print(_format_transition(key, fit, acc_key))
+        if hinge or steps:
+            written.append(out / "transition.csv")
+            _write_csv(written[-1], _transition_rows(hinge, steps, acc_key))
     else:
         hinge = steps = None
 

@@ -274,6 +274,14 @@ def test_step_recovers_threshold_and_levels():
     np.testing.assert_allclose(fit.residuals, B - fit.fitted)
 
 
+def test_step_interval_coverage():
+    reps = 120
+    intervals = [fit_step(*step_data(seed=500 + k)).threshold_interval for k in range(reps)]
+    covered = sum(lo <= 2.4 <= hi for lo, hi in intervals)
+    # Nominal 95 %; a change point's percentile bootstrap runs a little narrow (87 % here).
+    assert 0.80 * reps < covered < 0.99 * reps
+
+
 def test_step_is_the_least_squares_split():
     rng = np.random.default_rng(8)
     for _ in range(20):

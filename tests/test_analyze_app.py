@@ -185,6 +185,19 @@ def test_B_acceleration_transition_on_synthetic_summaries(tmp_path):
     assert any(lab.startswith("step: at ") for lab in labels)
     with pytest.raises(ValueError, match="model must be"):
         figures.transition_fits(summaries, model="sigmoid")
+    # transition.csv: a row a group and model, the reason where a fit could not run
+    from apps.analyze import _transition_rows, _write_csv
+
+    rows = _transition_rows(fits, steps, "acc_median_g")
+    assert [(r["width_fraction"], r["model"]) for r in rows] == [
+        (0.5, "hinge"), (1.0, "hinge"), (0.5, "step"), (1.0, "step")]
+    assert rows[0]["acc_c_g"] == fits[0.5].breakpoint and rows[0]["n_runs"] == 12
+    assert rows[2]["gap_lo_g"] == steps[0.5].gap[0] and rows[2]["n_below"] == steps[0.5].n_below
+    assert "needs 4" in rows[1]["error"] and "acc_c_g" not in rows[3]
+    _write_csv(tmp_path / "transition.csv", rows)
+    with open(tmp_path / "transition.csv", encoding="utf-8") as fh:
+        back = list(csv.DictReader(fh))
+    assert len(back) == 4 and float(back[2]["acc_c_g"]) == pytest.approx(steps[0.5].threshold)
 
 
 def test_model_estimates_from_granger_match_a_least_squares_refit(paper_run):
