@@ -191,8 +191,12 @@ def test_skipping_the_pairs_apart_changes_no_result(monkeypatch):
         sim.load_cycles(2)
         e = sim.engine
         finals[on] = {name: getattr(e, name).to_numpy() for name in (
-            "grain_q", "grain_v", "sleeper_q", "contact_other", "contact_fn", "contact_ut",
-            "event_count", "rebuilds")}
+            "grain_q", "grain_v", "sleeper_q", "contact_count", "event_count", "rebuilds")}
+        # the live contact slots only (an engine reused from another test keeps old values
+        # in the slots past a grain's count)
+        live = np.arange(e.layout.contacts_per_grain) < finals[on]["contact_count"][..., None]
+        for name in ("contact_other", "contact_fn", "contact_ut", "contact_age"):
+            finals[on][name] = getattr(e, name).to_numpy()[live]
         if on:  # pairs that the last step skipped
             move = e.grain_move.to_numpy()[0]
             nbr, count = e.nbr.to_numpy()[0], e.nbr_count.to_numpy()[0]
