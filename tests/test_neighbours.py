@@ -187,11 +187,13 @@ def test_skipping_the_pairs_apart_changes_no_result(monkeypatch):
             layout_for(scenes), pair_gaps=on))
         sim = Simulation(scene)
         assert sim.layout.pair_gaps is on
+        e = sim.engine
+        rebuilds = e.rebuilds.to_numpy()  # (an engine's counter lives across its runs)
         sim.setup()
         sim.load_cycles(2)
-        e = sim.engine
         finals[on] = {name: getattr(e, name).to_numpy() for name in (
-            "grain_q", "grain_v", "sleeper_q", "contact_count", "event_count", "rebuilds")}
+            "grain_q", "grain_v", "sleeper_q", "contact_count", "event_count")}
+        finals[on]["rebuilds"] = e.rebuilds.to_numpy() - rebuilds
         # the live contact slots only (an engine reused from another test keeps old values
         # in the slots past a grain's count)
         live = np.arange(e.layout.contacts_per_grain) < finals[on]["contact_count"][..., None]
