@@ -308,35 +308,46 @@ def test_unwritable_output_is_an_error_before_the_simulation(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "folder.rrd"]
 
 
-def test_full_disk_stops_cleanly_and_resume_completes(killed, tmp_path_factory, tmp_path):
+def test_full_disk_stops_cleanly_and_resume_completes(tmp_path_factory, tmp_path):
     """A file size limit (SIGXFSZ ignored, so writes fail with EFBIG) hit during loading,
     halfway through the cycle after a checkpoint: the file is cut back to a flush boundary
-    after that checkpoint, with room to say why the run stopped."""
-    from tigrain.simulation import read_checkpoint
+    after that checkpoint, with room to say why the run stopped.
 
+    The limit is set by the run itself, once its checkpoint of cycle 2 is written: the byte
+    offsets of a recording depend on the wall clock (series are flushed at least every
+    second), so another run's offsets do not say where this one's checkpoint ends."""
     full = load_run(reference(tmp_path_factory))
-    meta = read_checkpoint(checkpoint_of(killed))[0]
-    first, done_cycles = meta["recording"]["bytes"], meta["cycles_done"]
-    per_cycle = (reference(tmp_path_factory).stat().st_size - first) / (CYCLES - done_cycles)
-    limit = first + int(per_cycle / 2) if done_cycles < CYCLES else first
+    room = reference(tmp_path_factory).stat().st_size // (2 * CYCLES)  # about half a cycle
     out = tmp_path / "run.rrd"
     code = textwrap.dedent("""
         import resource, signal, sys
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-        limit = int(sys.argv[1])
-        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+        room = int(sys.argv[1])
+        from tigrain.simulation import Simulation
+        save = Simulation.save_checkpoint
+
+        def limited(self, path, meta, arrays):
+            save(self, path, meta, arrays)
+            if meta["cycles_done"] == 2:  # the recording may grow by `room` bytes from here
+                limit = meta["recording"]["bytes"] + room
+                resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+                print("limit", limit, flush=True)
+
+        Simulation.save_checkpoint = limited
         from apps.cli import main
         sys.exit(main(sys.argv[2:]))
     """)
     args = ["run", SCENE, "-o", str(out), "--no-progress", *SCENE_ARGS]
-    done = subprocess.run([sys.executable, "-c", code, str(limit), *args], cwd=ROOT,
+    done = subprocess.run([sys.executable, "-c", code, str(room), *args], cwd=ROOT,
                           env=child_env(), capture_output=True, text=True, timeout=300)
     assert done.returncode == 2, done.stderr[-3000:]
     assert "cannot write recording" in done.stderr and "File too large" in done.stderr
+    limit = int(done.stdout.split("limit")[-1].split()[0])
     assert out.stat().st_size <= limit
     stopped = load_run(out)
     assert not stopped.truncated and not stopped.ok
     assert stopped.stop_reason.startswith("error: RecordingError: cannot write the recording")
+    assert len(stopped.cycle_settlement[0]) >= 2
     assert_prefix_of(stopped, full)
     # with room again, the run continues from its last checkpoint
     check_resumed(out, stopped, full)
