@@ -1,7 +1,15 @@
 """Two checkouts timed side by side, each pinned to its own core, cores swapped each round.
 
     python benchmarks/paired.py OLD_CHECKOUT NEW_CHECKOUT [--rounds 4] [--steps 100000]
-        [--set key=value ...]
+        [--set key=value ...] [--old-env NAME=VALUE ...] [--new-env NAME=VALUE ...]
+
+With ``--recorded CYCLES`` each side instead makes a whole recorded run of the scene
+(``tigrain run``'s path: deposition, static load, then CYCLES load cycles written to a
+recording in a temporary folder) and reports the loading's steps per second: what the
+recording's own work (frames, openings, maps, host reads) costs beside the steps.
+
+The two sides may be one checkout run with other environment variables (``--new-env
+TIGRAIN_TI_ADVANCED_OPT=1``: a Taichi setting against the default).
 
 On a shared machine one process's speed moves by 1.5x between runs, so timing the two
 versions one after the other needs many alternations to show a 10 % change. Run at the
@@ -37,10 +45,30 @@ def child(steps: int, overrides: list[str]) -> None:
     print(f"STEPS_PER_S {max(steps // chunk, 1) * chunk / (time.perf_counter() - t0):.1f}")
 
 
-def run_side(checkout: Path, core: int, steps: int, overrides: list[str]):
+def child_recorded(cycles: int, overrides: list[str]) -> None:
+    """A recorded run of partial.toml in this process; its loading's steps per second."""
+    import math
+    import tempfile
+
+    sys.path.insert(0, os.getcwd())
+    from tigrain.run import run_scene
+    from tigrain.scene import load_scene
+
+    scene = load_scene("assets/scenes/partial.toml", overrides)
+    with tempfile.TemporaryDirectory() as tmp:
+        result = run_scene(scene, Path(tmp) / "run.rrd", cycles=cycles, progress=False)
+    spc = scene.record.samples_per_cycle
+    steps = cycles * spc * max(1, math.ceil(scene.period / (spc * scene.solver.dt)))
+    print(f"STEPS_PER_S {steps / result.wall_time['loading']:.1f}")
+
+
+def run_side(checkout: Path, core: int, steps: int, overrides: list[str],
+             extra_env: list[str] = (), recorded: int = 0):
     cmd = ["taskset", "-c", str(core), sys.executable, str(Path(__file__).resolve()),
-           "--child", "--steps", str(steps)] + [f"--set={o}" for o in overrides]
+           "--child", "--steps", str(steps), "--recorded", str(recorded)] + [
+               f"--set={o}" for o in overrides]
     env = dict(os.environ, PYTHONPATH=str(checkout), TIGRAIN_THREADS="1")
+    env.update(item.split("=", 1) for item in extra_env)
     return subprocess.Popen(cmd, cwd=checkout, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.DEVNULL, text=True)
 
@@ -60,18 +88,30 @@ def main() -> int:
     p.add_argument("--rounds", type=int, default=4)
     p.add_argument("--steps", type=int, default=100000)
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--old-env", action="append", default=[], metavar="NAME=VALUE",
+                   help="an environment variable of the old side only (repeatable)")
+    p.add_argument("--new-env", action="append", default=[], metavar="NAME=VALUE",
+                   help="an environment variable of the new side only (repeatable)")
+    p.add_argument("--recorded", type=int, default=0, metavar="CYCLES",
+                   help="time the loading of a recorded run of CYCLES cycles instead")
     p.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     a = p.parse_args()
+    for item in a.old_env + a.new_env:
+        if "=" not in item:
+            p.error(f"{item!r}: an environment variable is given as NAME=VALUE")
     if a.child:
-        child(a.steps, a.set)
+        if a.recorded:
+            child_recorded(a.recorded, a.set)
+        else:
+            child(a.steps, a.set)
         return 0
     if a.old is None or a.new is None:
         p.error("give the old and the new checkout")
     ratios = []
     for r in range(a.rounds):
         core_old, core_new = (0, 1) if r % 2 == 0 else (1, 0)
-        po = run_side(a.old.resolve(), core_old, a.steps, a.set)
-        pn = run_side(a.new.resolve(), core_new, a.steps, a.set)
+        po = run_side(a.old.resolve(), core_old, a.steps, a.set, a.old_env, a.recorded)
+        pn = run_side(a.new.resolve(), core_new, a.steps, a.set, a.new_env, a.recorded)
         old, new = rate(po), rate(pn)
         ratios.append(new / old)
         print(f"round {r + 1}: old {old:,.0f} steps/s (core {core_old}), new {new:,.0f} "

@@ -81,6 +81,28 @@ def test_launch_split_does_not_change_the_trajectory(batch_run):
     assert_identical(state(alone, 0), states[0])
 
 
+def test_host_reads_equal_to_numpy(batch_run):
+    """Engine.read (a serial copy on the CPU) gives every field's values, whole and a
+    scene's, as Field.to_numpy does: every shape, element type and vector width."""
+    engine = batch_run[2]
+    names = [n for n, v in vars(engine).items()
+             if hasattr(v, "to_numpy") and hasattr(v, "shape")]
+    assert {"grain_q", "contact_other", "sample_buf", "event_pair", "time"} <= set(names)
+    for name in names:
+        whole = getattr(engine, name).to_numpy()
+        got = engine.read(name)
+        assert got.dtype == whole.dtype and np.array_equal(got, whole, equal_nan=True), name
+        for s in range(whole.shape[0]):
+            assert np.array_equal(engine.read(name, s), whole[s], equal_nan=True), (name, s)
+    with pytest.raises(IndexError):
+        engine.read("grain_q", 2)
+    counts = engine.event_count.to_numpy()
+    engine.event_count.from_numpy(counts + 7)
+    engine.zero("event_count")
+    assert not engine.event_count.to_numpy().any()
+    engine.event_count.from_numpy(counts)
+
+
 def test_run_time_parameters_share_one_engine(batch_run):
     """Load, frequency, friction, damping, seed, time step, thickness: all run-time."""
     a, _ = scenes()

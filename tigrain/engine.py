@@ -31,7 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import taichi as ti
+from taichi.lang.util import to_numpy_type
 
+from . import runtime
 from .contact_law import normal_force, tangential_force
 from .geometry import (cross2, edge_separation, overlap_polygon_halfplane,
                        overlap_polygon_polygon, perp, separated_along)
@@ -126,6 +128,8 @@ class Engine:
 
     def __init__(self, layout: Layout):
         self.layout = L = layout
+        # host reads by serial copies (Engine.read) on the CPU backends
+        self.serial_reads = runtime.arch_in_use() in ("x64", "arm64")
         S, N, V, K, NB = (L.n_scenes, L.n_grains, L.n_vertices, L.contacts_per_grain,
                           L.neighbours_per_grain)
         f = float  # the default real type chosen at ti.init (f64 or f32)
@@ -1085,9 +1089,10 @@ class Engine:
         One task a scene. The CPU backend runs a top-level loop of fewer than about 1024
         iterations on one thread (``shared/design/platform.md``), so the loop runs over
         ``SCENE_PAD`` iterations a scene in blocks of that size, the first of each
-        doing the scene's work: a batch then spreads over the thread pool.
+        doing the scene's work: a batch then spreads over the thread pool. One scene runs
+        serially (a parallel launch costs 0.3-0.5 ms on the CPU, see Engine.read).
         """
-        ti.loop_config(block_dim=SCENE_PAD)
+        ti.loop_config(block_dim=SCENE_PAD, serialize=self.layout.n_scenes == 1)
         for t in range(self.layout.n_scenes * SCENE_PAD):
             if t % SCENE_PAD == 0:
                 s = t // SCENE_PAD
@@ -1228,7 +1233,9 @@ class Engine:
                       point: ti.types.ndarray(ndim=2),
                       pair: ti.types.ndarray(dtype=ti.i32, ndim=2)):
         """The first ``n`` openings of scene s into (n,), (n, 2) and (n, 2) arrays: a
-        frame's few events, not the buffers' whole capacity (MB a frame)."""
+        frame's few events, not the buffers' whole capacity (MB a frame); a serial loop
+        on the CPU (see Engine.read)."""
+        ti.loop_config(serialize=self.serial_reads)
         for k in range(n):
             t[k] = self.event_time[s, k]
             p = self.event_point[s, k]
@@ -1290,14 +1297,80 @@ class Engine:
             self.nbr_gap.fill(-1.0)  # no pair skipped until the next build
         return kept
 
+    def read(self, name: str, s: int | None = None) -> np.ndarray:
+        """Field ``name`` as a new numpy array, or scene ``s``'s part of it (the field's
+        first axis is the scene). The same values as ``to_numpy()`` (``[s]``); on the CPU
+        one serial copy (about 50 us, against 0.3-0.5 ms for ``to_numpy``'s parallel
+        launch); on a GPU ``to_numpy``."""
+        fld = getattr(self, name)
+        n = fld.n if isinstance(fld, ti.MatrixField) else 0
+        if not self.serial_reads or (n and fld.m != 1):
+            a = fld.to_numpy()
+            return a if s is None else a[s]
+        dtype = to_numpy_type(fld.dtype)
+        tail = (n,) if n else ()
+        if s is None or len(fld.shape) == 1:
+            out = np.empty(tuple(fld.shape) + tail, dtype=dtype)
+            _read_field(fld, n, out)
+            return out if s is None else out[s]
+        if not 0 <= s < fld.shape[0]:
+            raise IndexError(f"scene {s} of a batch of {fld.shape[0]}")
+        out = np.empty(tuple(fld.shape[1:]) + tail, dtype=dtype)
+        _read_scene(fld, n, s, out)
+        return out
+
+    def zero(self, name: str) -> None:
+        """Set scalar field ``name`` to 0 (``fill(0)`` but a serial loop on the CPU)."""
+        fld = getattr(self, name)
+        if self.serial_reads and not isinstance(fld, ti.MatrixField):
+            _zero_field(fld)
+        else:
+            fld.fill(0)
+
     def reset_accumulators(self, scenes=None):
-        acc = self.acc.to_numpy()
+        acc = self.read("acc")
         idx = slice(None) if scenes is None else scenes
         acc[idx] = 0.0
         acc[idx, AC["peak_abs_a"]] = 0.0
         acc[idx, AC["peak_a"]] = -np.inf
         acc[idx, AC["min_a"]] = np.inf
         self.acc.from_numpy(acc)
+
+
+# -- host reads: one serial loop a field --------------------------------------------------
+# ``Field.to_numpy`` runs a parallel loop, and a parallel launch of the CPU backend costs
+# 0.3-0.5 ms whatever its size; a serial loop into a numpy array costs about 50 us
+# (benchmarks/host_reads.py). A recorded run reads a dozen fields a frame.
+@ti.kernel
+def _read_field(field: ti.template(), n: ti.template(), out: ti.types.ndarray()):
+    ti.loop_config(serialize=True)
+    for I in ti.grouped(ti.ndrange(*field.shape)):
+        if ti.static(n == 0):
+            out[I] = field[I]
+        else:
+            v = field[I]
+            for k in ti.static(range(n)):
+                out[I, k] = v[k]
+
+
+@ti.kernel
+def _read_scene(field: ti.template(), n: ti.template(), s: ti.i32,
+                out: ti.types.ndarray()):
+    ti.loop_config(serialize=True)
+    for I in ti.grouped(ti.ndrange(*field.shape[1:])):
+        if ti.static(n == 0):
+            out[I] = field[s, I]
+        else:
+            v = field[s, I]
+            for k in ti.static(range(n)):
+                out[I, k] = v[k]
+
+
+@ti.kernel
+def _zero_field(field: ti.template()):
+    ti.loop_config(serialize=True)
+    for I in ti.grouped(ti.ndrange(*field.shape)):
+        field[I] = ti.cast(0, field.dtype)
 
 
 def cell_grid(width: float, height: float, radius_max: float, skin: float,

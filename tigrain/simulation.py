@@ -460,7 +460,7 @@ class Simulation:
         """Advance every scene; returns the sample buffer (S, n_samples, channels)."""
         self.engine.advance(n_samples, steps.astype(np.int32))
         self._raise_failures()
-        return self.engine.sample_buf.to_numpy()[:, :n_samples]
+        return self.engine.read("sample_buf")[:, :n_samples]
 
     def _raise_failures(self) -> None:
         s = self.engine.first_failed_scene()
@@ -655,7 +655,7 @@ class Simulation:
                     ch = self._channels(buf, s)
                     self.observer.on_samples(s, "time", self._derived(st, ch))
                     self.observer.on_frame(s, "time", float(ch["time"][-1]), self.snapshot(s))
-            acc = e.acc.to_numpy()
+            acc = e.read("acc")
             e.reset_accumulators()
             for s, st in enumerate(self.states):
                 T = st.scene.period
@@ -692,7 +692,7 @@ class Simulation:
         if not self.layout.openings:
             return
         e = self.engine
-        counts = e.event_count.to_numpy()
+        counts = e.read("event_count")
         if not counts.any():
             return
         real = np.float64 if self.scenes[0].solver.precision == "f64" else np.float32
@@ -704,29 +704,29 @@ class Simulation:
                 e.copy_openings(s, int(n), t, p, pair)
                 order = np.argsort(t, kind="stable")
                 self.observer.on_openings(s, t[order], p[order], pair[order])
-        e.event_count.fill(0)
+        e.zero("event_count")
 
     # -- observation ----------------------------------------------------------------------
     def snapshot(self, s: int) -> Snapshot:
         e = self.engine
-        q = e.grain_q.to_numpy()[s]
-        v = e.grain_v.to_numpy()[s]
-        count = e.contact_count.to_numpy()[s]
+        q = e.read("grain_q", s)
+        v = e.read("grain_v", s)
+        count = e.read("contact_count", s)
         K = self.layout.contacts_per_grain
         mask = np.arange(K)[None, :] < count[:, None]
         owner = np.broadcast_to(np.arange(len(count))[:, None], mask.shape)[mask]
-        other = e.contact_other.to_numpy()[s][mask]
-        ft = e.contact_ft.to_numpy()[s][mask]
-        sleeper_y = float(e.sleeper_q.to_numpy()[s, 1]) if (
+        other = e.read("contact_other", s)[mask]
+        ft = e.read("contact_ft", s)[mask]
+        sleeper_y = float(e.read("sleeper_q", s)[1]) if (
             self.layout.sleeper and self.params[s, Engine.P_SLEEPER_ON]) else None
         return Snapshot(
-            time=float(e.time.to_numpy()[s]), pos=q[:, :2].copy(), angle=q[:, 2].copy(),
-            vel=v.copy(), sleeper_y=sleeper_y,
+            time=float(e.read("time", s)), pos=q[:, :2].copy(), angle=q[:, 2].copy(),
+            vel=v, sleeper_y=sleeper_y,
             contact_pairs=np.stack([owner, other], axis=1).astype(np.int64),
-            contact_points=e.contact_point.to_numpy()[s][mask],
-            contact_fn=e.contact_fn.to_numpy()[s][mask], contact_ft=ft,
-            contact_age=e.contact_age.to_numpy()[s][mask],
-            contact_depth=e.contact_depth.to_numpy()[s][mask],
+            contact_points=e.read("contact_point", s)[mask],
+            contact_fn=e.read("contact_fn", s)[mask], contact_ft=ft,
+            contact_age=e.read("contact_age", s)[mask],
+            contact_depth=e.read("contact_depth", s)[mask],
         )
 
     def outlines(self, s: int, snap: Snapshot | None = None) -> np.ndarray:
