@@ -795,7 +795,7 @@ def fit_step(
     if split is None:
         raise ValueError(f"no split of the {acc.size} runs leaves {min_side} run(s) on each "
                          f"side between distinct accelerations")
-    k, wrss, a_sorted = split
+    k, _, a_sorted = split  # (the split's sum of cumulative sums only chooses the split)
     gap = (float(a_sorted[k - 1]), float(a_sorted[k]))
     c = 0.5 * (gap[0] + gap[1])
     below = acc < c
@@ -804,6 +804,7 @@ def fit_step(
     b_hi = float(np.sum(w_hi * B[~below]) / np.sum(w_hi))
     fitted = np.where(below, b_lo, b_hi)
     resid = B - fitted
+    wrss = float(np.sum(weights * resid**2))  # summed directly: no cancellation
     s2 = wrss / max(acc.size - 3, 1)
     mean = np.sum(weights * B) / np.sum(weights)
     wrss0 = float(np.sum(weights * (B - mean) ** 2))
@@ -836,7 +837,7 @@ def fit_step(
         n_below=int(below.sum()),
         n_above=int((~below).sum()),
         r2=float(1.0 - wrss / wrss0) if wrss0 > 0 else 1.0,
-        wrss=float(np.sum(weights * resid**2)),
+        wrss=wrss,
         n_boot=used,
         acc=acc,
         B=B,
