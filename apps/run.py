@@ -46,6 +46,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cycles", type=int, help="number of load cycles (overrides load.cycles)")
     p.add_argument("--no-record", action="store_true", help="run without writing a recording")
     p.add_argument("--no-progress", action="store_true", help="no progress output")
+    p.add_argument("--setups", metavar="DIR",
+                   help="share the set-up (deposition, static load) with other runs of the "
+                        "same bed through DIR: taken from there when stored, else made and "
+                        "stored (runs that differ only in load.dF, load.frequency, "
+                        "load.cycles or name share it)")
     live = p.add_mutually_exclusive_group()
     live.add_argument("--spawn", action="store_true", help="also stream to a new Rerun viewer")
     live.add_argument("--connect", metavar="URL",
@@ -63,7 +68,8 @@ def main(args: argparse.Namespace) -> int:
                                        ("-o/--out", args.out is not None),
                                        ("--set", bool(args.overrides)),
                                        ("--cycles", args.cycles is not None),
-                                       ("--no-record", args.no_record)) if on]
+                                       ("--no-record", args.no_record),
+                                       ("--setups", args.setups is not None)) if on]
         if given:
             raise UserError(f"--resume takes the scene, output and cycles from the checkpoint; "
                             f"drop {', '.join(given)}")
@@ -94,7 +100,7 @@ def main(args: argparse.Namespace) -> int:
                             f"'{out.parent}' ({exc.strerror or exc})") from None
     try:
         result = run_scene(scene, out, progress=not args.no_progress, spawn=args.spawn,
-                           connect=args.connect)
+                           connect=args.connect, setups=args.setups)
     except TigrainError as exc:
         raise UserError(str(exc)) from None
     print_summary(result)

@@ -52,6 +52,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="runs a worker advances together as the scenes of one engine (runs "
                         "of one compile key; default 1). On a CPU worker processes do as "
                         "well; on a GPU, hundreds")
+    p.add_argument("--no-shared-setups", dest="shared_setups", action="store_false",
+                   help="each run deposits and statically loads its own bed (by default the "
+                        "runs of one bed share one set-up through DIR/setups: same results, "
+                        "see docs/sweeps.md)")
     p.add_argument("--dry-run", action="store_true",
                    help="validate and list the runs (and which are finished), run nothing")
     p.add_argument("--no-progress", action="store_true", help="no progress output")
@@ -119,7 +123,8 @@ def main(args: argparse.Namespace) -> int:
     progress = SweepProgress(len(todo), enabled=not args.no_progress, bar=not args.serial)
     try:
         dispatch(todo, scheduler=args.scheduler, workers=args.workers, serial=args.serial,
-                 batch=args.batch, progress=progress, on_row=on_row)
+                 batch=args.batch, shared_setups=args.shared_setups, progress=progress,
+                 on_row=on_row)
     except KeyboardInterrupt:
         progress.close()
         left = [r for r in order if r not in rows]

@@ -373,6 +373,13 @@ def test_quick_preset_on_two_workers_then_resume(tmp_path, capsys):
     assert pq.read_table(out / "sweep.parquet").column("run_id").to_pylist() == ids
     assert "4 to run on a local Dask cluster of 2 workers" in text
     assert "f40_dF150" in text and "B (mm)" in text
+    # The four runs of one bed share its set-up: one run made it, three took it.
+    from analysis.io import load_run
+
+    assert len(list((out / "setups").glob("setup-*.pkl"))) == 1
+    took = [r for r in ids if any(e.text.startswith("set-up shared")
+                                  for e in load_run(out / f"{r}.rrd").log())]
+    assert len(took) == 3
 
     # A rerun skips every finished run and rewrites the table from the recordings.
     stamps = {p.name: p.stat().st_mtime_ns for p in out.glob("*.rrd")}

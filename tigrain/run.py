@@ -417,15 +417,18 @@ def _fingerprint(path: Path, n_bytes: int) -> dict:
 
 def run_scene(scene: Scene, out: str | Path | None, *, cycles: int | None = None,
               progress: bool = True, spawn: bool = False, connect: str | None = None,
-              ) -> RunResult:
+              setups: str | Path | None = None) -> RunResult:
     """Generate, deposit, load and record one scene. ``out`` None records nothing.
 
     With a recording and ``record.checkpoint_cycles`` > 0, the state is saved beside it
     every that many load cycles (:func:`checkpoint_path`); :func:`resume_run` continues a
     run stopped after one. A checkpoint left by an earlier run at ``out`` is removed.
+    ``setups``: a folder of set-ups shared by the runs of one bed
+    (:func:`tigrain.setups.shared_setup`): the set-up stored there for this scene's bed is
+    taken, else made and stored.
     """
     return _run([scene], [out], cycles=cycles, progress=progress, spawn=spawn,
-                connect=connect)[0]
+                connect=connect, setups=setups)[0]
 
 
 def run_batch(scenes: list[Scene], outs: list[str | Path], *, cycles: int | None = None,
@@ -523,7 +526,7 @@ def resume_run(out: str | Path, *, progress: bool = True, spawn: bool = False,
 
 def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,
          spawn: bool, connect: str | None, resume: tuple[dict, dict] | None = None,
-         checkpoints: bool = True) -> list[RunResult]:
+         checkpoints: bool = True, setups: str | Path | None = None) -> list[RunResult]:
     """Run ``scenes`` as one batch, recording scene k into ``outs[k]`` (None: nothing).
     Checkpoints and ``resume`` are for a batch of one scene."""
     from .recorder import Recorder, install_stop_handlers
@@ -607,7 +610,11 @@ def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,
             rec_obs[0].restore_arrays(arrays)
             recorders[0].restore_state(extra["recorder"])
         sim.observer = Fanout(*rec_obs, prog, *collectors)
-        if resume is None:
+        if resume is None and setups is not None and S == 1:
+            from .setups import shared_setup
+
+            shared_setup(sim, setups, progress=progress)
+        elif resume is None:
             sim.setup()
         for k, st in enumerate(sim.states):
             results[k].bed, results[k].deposition = st.equilibrium, st.deposition

@@ -580,10 +580,16 @@ class _LogStream:
         self.fh.close()
 
 
-def _task(spec: RunSpec) -> dict[str, Any]:
+#: The folder, in a sweep's output folder, of the set-ups its runs share (tigrain.setups).
+SETUPS_FOLDER = "setups"
+
+
+def _task(spec: RunSpec, shared_setups: bool = True) -> dict[str, Any]:
     """What a worker needs of a run: plain data (the scene as its resolved TOML)."""
+    setups = spec.path.parent.resolve() / SETUPS_FOLDER if shared_setups else None
     return {"run_id": spec.run_id, "scene_toml": scene_to_toml(spec.scene),
-            "path": str(spec.path.resolve()), "log": str(spec.log.resolve())}
+            "path": str(spec.path.resolve()), "log": str(spec.log.resolve()),
+            "setups": None if setups is None else str(setups)}
 
 
 def execute_batch(tasks: list[dict[str, Any]], in_process: bool = False,
@@ -758,7 +764,7 @@ def _execute_one(task: dict[str, Any], in_process: bool, echo: bool) -> dict[str
                 resume_run(path, progress=True)
             else:
                 path.unlink(missing_ok=True)  # an interrupted or stale recording: anew
-                run_scene(scene, path, progress=True)
+                run_scene(scene, path, progress=True, setups=task.get("setups"))
         outcome["wall_time_s"] = wallclock.perf_counter() - t0
         outcome["status"] = "completed"
         _read_back(outcome, path)
@@ -900,10 +906,15 @@ def batches(specs: Sequence[RunSpec], size: int = 1) -> list[list[RunSpec]]:
 
 def dispatch(todo: Sequence[RunSpec], *, scheduler: str | None = None,
              workers: int | None = None, serial: bool = False, batch: int = 1,
-             progress: SweepProgress | None = None,
+             shared_setups: bool = True, progress: SweepProgress | None = None,
              on_row: Callable[[dict[str, Any]], None] | None = None,
              poll_s: float = 0.5) -> dict[str, dict[str, Any]]:
     """Run ``todo``; return ``{run id: row}`` for every run that ended (completed or failed).
+
+    ``shared_setups``: a run alone (not in a batch) takes the set-up of its bed from
+    ``DIR/setups`` when an earlier run of the same bed stored it, else makes and stores it
+    (:mod:`tigrain.setups`; the same results to the bit, without depositing the bed
+    again).
 
     ``batch``: up to that many runs of one compile key go to a worker together and run as
     the scenes of one engine (one process, one thread: on a CPU this buys no speed over
@@ -941,7 +952,7 @@ def dispatch(todo: Sequence[RunSpec], *, scheduler: str | None = None,
         for group in batches(todo, batch):
             for spec in group:
                 progress.started(spec.run_id)
-            outcomes = execute_batch([_task(s) for s in group], in_process=True,
+            outcomes = execute_batch([_task(s, shared_setups) for s in group], in_process=True,
                                      echo=progress.enabled)
             for spec, outcome in zip(group, outcomes):
                 finish(spec, outcome)
@@ -978,7 +989,8 @@ def dispatch(todo: Sequence[RunSpec], *, scheduler: str | None = None,
                               "at a time each (start them with --nthreads 1)")
         for group in batches(todo, batch):
             key = f"tigrain-sweep-{group[0].run_id}-{os.getpid()}-{wallclock.time_ns()}"
-            fut = client.submit(execute_batch, [_task(s) for s in group], key=key, pure=False)
+            fut = client.submit(execute_batch, [_task(s, shared_setups) for s in group], key=key,
+                                pure=False)
             futures[fut] = group
         _collect(futures, progress, finish, poll_s)
     except BaseException:

@@ -1,0 +1,91 @@
+"""A set-up shared by the runs of one bed gives each run what its own set-up would have.
+
+The first run of a key makes and stores the set-up; a run with another load restores it
+and must record, to the bit, what that run records when it deposits and loads its bed
+itself: the set-up's series, frames and messages, and every load cycle after it.
+"""
+
+import pickle
+from pathlib import Path
+
+import pytest
+
+from analysis.io import load_run
+from test_determinism import assert_same_data
+from tigrain.run import run_scene
+from tigrain.scene import load_scene
+from tigrain.setups import SETUP_FREE_KEYS, setup_key, setup_path
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENE = str(ROOT / "assets/scenes/quick.toml")
+CYCLES = ("load.cycles=2",)
+
+
+def scene(*changes):
+    return load_scene(SCENE, [*CYCLES, *changes])
+
+
+def test_the_key_ignores_the_load_cycles_keys_only():
+    base = setup_key(scene())
+    for same in (("load.dF=120",), ("load.frequency=40",), ("load.cycles=9",), ("name=x",)):
+        assert setup_key(scene(*same)) == base, same
+    for other in (("seed=8",), ("load.F0=160",), ("sleeper.width_fraction=1.0",),
+                  ("solver.dt=1e-6",), ("contact.mu=0.5",), ("record.deposition_frames=4",)):
+        assert setup_key(scene(*other)) != base, other
+    assert set(SETUP_FREE_KEYS) == {"name", "load.dF", "load.frequency", "load.cycles"}
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """Run A makes the set-up; B (another load) takes it; B alone makes its own."""
+    folder = tmp_path_factory.mktemp("setups")
+    a, b = scene("load.dF=100"), scene("load.dF=140", "load.frequency=40", "name=other")
+    made = run_scene(a, folder / "a.rrd", progress=False, setups=folder / "setups")
+    stored = setup_path(folder / "setups", a)
+    assert stored.is_file() and stored == setup_path(folder / "setups", b)
+    reused = run_scene(b, folder / "b-shared.rrd", progress=False, setups=folder / "setups")
+    alone = run_scene(b, folder / "b-alone.rrd", progress=False)
+    return folder, made, reused, alone
+
+
+def test_a_run_on_a_shared_set_up_records_what_it_records_alone(runs):
+    folder, made, reused, alone = runs
+    shared, own = load_run(folder / "b-shared.rrd"), load_run(folder / "b-alone.rrd")
+    messages = [e.text for e in shared.log() if e.text.startswith("set-up shared")]
+    assert len(messages) == 1 and "made_by=quick" in messages[0]
+    assert_same_data(own, _without_message(shared))
+    assert reused.bed == alone.bed and reused.static == alone.static
+    assert reused.wall_time["setup"] < alone.wall_time["setup"]
+    # the load did act: A's other amplitude gave other cycles
+    assert load_run(folder / "a.rrd").cycle_settlement[1].tolist() != \
+        own.cycle_settlement[1].tolist()
+
+
+def test_a_set_up_of_other_code_is_made_again(runs, tmp_path):
+    folder, *_ = runs
+    a = scene("load.dF=100")
+    setups = tmp_path / "setups"
+    setups.mkdir()
+    path = setup_path(setups, a)
+    with open(setup_path(folder / "setups", a), "rb") as fh:
+        doc = pickle.load(fh)
+    doc["code"] = "0" * 40  # written by another version of the package
+    with open(path, "wb") as fh:
+        pickle.dump(doc, fh)
+    run_scene(a, tmp_path / "a.rrd", progress=False, setups=setups)
+    assert not any(e.text.startswith("set-up shared") for e in load_run(tmp_path / "a.rrd").log())
+    with open(path, "rb") as fh:
+        assert pickle.load(fh)["code"] != "0" * 40  # stored anew by this code
+
+
+class _without_message:
+    """A recording read back, less its "set-up shared" log line."""
+
+    def __init__(self, run):
+        self._run = run
+
+    def __getattr__(self, name):
+        return getattr(self._run, name)
+
+    def log(self):
+        return [e for e in self._run.log() if not e.text.startswith("set-up shared")]

@@ -1,0 +1,201 @@
+"""Set-ups shared by the runs of one bed.
+
+A run's set-up (generation, gravity deposition, sleeper placement, static load) reads every
+key of its scene but those the load cycles alone read: :data:`SETUP_FREE_KEYS`. The runs of
+a sweep over the load's amplitude and frequency on one bed therefore start from the same
+statically loaded bed, and a map of 18 loads a bed at 50 cycles spent half its time
+depositing that bed again (``docs/sweeps.md``).
+
+:func:`shared_setup` makes the set-up once a key and folder: the first run computes it and
+stores the engine's state, the host bookkeeping and every observation the set-up made (its
+samples, frames and phase messages, replayed into the run's recorder); a run with the same
+key restores it instead of computing it. The state comes back to the bit, so the run's
+load cycles and its recording's set-up are those of a run that made its own set-up
+(``tests/test_setups.py``). The key holds a fingerprint of this package's source, so a
+set-up stored by other code is never taken. Runs of one key on one machine wait for the
+one that makes it (a file lock) rather than make it twice.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import pickle
+import sys
+import time as wallclock
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .scene import Scene, scene_to_flat
+from .simulation import Observer, Simulation
+
+#: Keys that no phase before the load cycles reads: runs differing in them share a set-up.
+SETUP_FREE_KEYS = ("name", "load.dF", "load.frequency", "load.cycles")
+
+#: Format of a stored set-up (the pickle's layout).
+SETUP_FORMAT = 1
+
+_fingerprint: dict[str, str] = {}
+
+
+def code_fingerprint() -> str:
+    """SHA-1 of this package's Python source, its version and Taichi's and numpy's."""
+    if "code" not in _fingerprint:
+        import taichi
+
+        h = hashlib.sha1(f"{__version__} {taichi.__version__} {np.__version__}".encode())
+        root = Path(__file__).resolve().parent
+        for path in sorted(root.glob("*.py")):
+            h.update(path.name.encode())
+            h.update(path.read_bytes())
+        _fingerprint["code"] = h.hexdigest()
+    return _fingerprint["code"]
+
+
+def setup_keys(scene: Scene) -> dict[str, Any]:
+    """``scene``'s keys but :data:`SETUP_FREE_KEYS` (flat): two scenes share a set-up
+    exactly when these are equal."""
+    return {k: v for k, v in sorted(scene_to_flat(scene).items()) if k not in SETUP_FREE_KEYS}
+
+
+def setup_key(scene: Scene) -> str:
+    """The key of ``scene``'s set-up: its scene less the set-up-free keys, and the code."""
+    text = json.dumps(setup_keys(scene), sort_keys=True, default=repr) + code_fingerprint()
+    return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+def setup_path(folder: str | os.PathLike[str], scene: Scene) -> Path:
+    return Path(folder) / f"setup-{setup_key(scene)}.pkl"
+
+
+class _Tape(Observer):
+    """The observations of scene 0's set-up, in order (progress lines are not kept)."""
+
+    def __init__(self):
+        self.calls: list[tuple[str, tuple]] = []
+
+    def on_phase(self, s, phase, info):
+        if s == 0:
+            self.calls.append(("on_phase", (s, phase, dict(info))))
+
+    def on_frame(self, s, timeline, t, snap):
+        if s == 0:
+            self.calls.append(("on_frame", (s, timeline, t, snap)))
+
+    def on_samples(self, s, timeline, samples):
+        if s == 0:
+            self.calls.append(("on_samples", (s, timeline, {k: np.array(v) for k, v in
+                                                            samples.items()})))
+
+
+@contextlib.contextmanager
+def _locked(path: Path):
+    """An exclusive lock on ``path`` (fcntl where there is one; nothing elsewhere)."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: a second run may make the same set-up again
+        yield
+        return
+    with open(path, "a+b") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX)
+        except OSError:  # a file system without locks (some network mounts): go on unlocked
+            yield
+            return
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _say(text: str, progress: bool) -> None:
+    if progress:
+        print(f"[set-up] {text}", file=sys.stderr, flush=True)
+
+
+def shared_setup(sim: Simulation, folder: str | os.PathLike[str],
+                 progress: bool = True) -> str:
+    """Set up the one scene of ``sim`` from ``folder``'s stored set-up of its key, or make
+    it (``sim.setup()``) and store it there. Returns ``"reused"`` or ``"made"``.
+
+    A reused set-up replays its observations into ``sim.observer`` (a recording gets the
+    set-up's series, frames and messages, then a ``set-up shared`` message naming the run
+    that made it) and takes this scene's own parameters for what follows.
+    """
+    from .run import Fanout
+
+    if len(sim.states) != 1:
+        raise ValueError("a shared set-up is for a simulation of one scene")
+    t0 = wallclock.perf_counter()
+    scene = sim.scenes[0]
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    path = setup_path(folder, scene)
+    with _locked(path.with_suffix(".lock")):
+        stored = _read(path)
+        if stored is not None:
+            _restore(sim, stored)
+            sim.wall_time["setup"] = wallclock.perf_counter() - t0
+            info = {"key": path.stem.removeprefix("setup-"), "made_by": stored["made_by"],
+                    "wall_time_s": stored["wall_time_s"]}
+            sim.observer.on_phase(0, "set-up shared", info)
+            _say(f"taken from {path.name} (made by {stored['made_by']} in "
+                 f"{stored['wall_time_s']:.1f} s)", progress)
+            return "reused"
+        tape = _Tape()
+        observer = sim.observer
+        sim.observer = Fanout(observer, tape)
+        try:
+            sim.setup()
+        finally:
+            sim.observer = observer
+        _write(path, sim, tape)
+        _say(f"stored as {path.name} for the runs of the same bed", progress)
+        return "made"
+
+
+def _write(path: Path, sim: Simulation, tape: _Tape) -> None:
+    host = [{k: getattr(st, k) for k in Simulation.HOST_FIELDS} for st in sim.states]
+    doc = {"format": SETUP_FORMAT, "code": code_fingerprint(),
+           "keys": setup_keys(sim.scenes[0]),
+           "made_by": sim.scenes[0].name, "wall_time_s": float(sim.wall_time["setup"]),
+           "fields": sim.engine.state_arrays(), "params": sim.params.copy(), "host": host,
+           "tape": tape.calls}
+    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as fh:
+            pickle.dump(doc, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _read(path: Path) -> dict | None:
+    """The stored set-up at ``path``, or None when there is none this code can take (an
+    unreadable or foreign file is left alone and made again over)."""
+    if not path.is_file():
+        return None
+    try:
+        with open(path, "rb") as fh:
+            doc = pickle.load(fh)
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError):
+        return None
+    if not isinstance(doc, dict) or doc.get("format") != SETUP_FORMAT \
+            or doc.get("code") != code_fingerprint():
+        return None
+    return doc
+
+
+def _restore(sim: Simulation, doc: dict) -> None:
+    sim.engine.restore_arrays(doc["fields"])
+    sim.params = np.array(doc["params"])
+    sim.restore_host(doc["host"])
+    sim._write_params(0)  # this scene's own load (the set-up-free keys), phase flags kept
+    sim._push_params()
+    for name, args in doc["tape"]:
+        getattr(sim.observer, name)(*args)
