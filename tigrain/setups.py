@@ -3,8 +3,9 @@
 A run's set-up (generation, gravity deposition, sleeper placement, static load) reads every
 key of its scene but those the load cycles alone read: :data:`SETUP_FREE_KEYS`. The runs of
 a sweep over the load's amplitude and frequency on one bed therefore start from the same
-statically loaded bed, and a map of 18 loads a bed at 50 cycles spent half its time
-depositing that bed again (``docs/sweeps.md``).
+statically loaded bed: in a map of 18 loads a bed at 50 cycles, 27 % of the runs' wall
+time went to setting up that bed again, 8 % with the set-ups shared (``docs/results.md``,
+"The fully confined map over three beds").
 
 :func:`shared_setup` makes the set-up once a key and folder: the first run computes it and
 stores the engine's state, the host bookkeeping and every observation the set-up made (its
