@@ -89,3 +89,15 @@ class _without_message:
 
     def log(self):
         return [e for e in self._run.log() if not e.text.startswith("set-up shared")]
+
+
+def test_tigrain_run_shares_set_ups_through_a_folder(tmp_path, capsys):
+    from apps import cli
+
+    base = ["run", SCENE, "--cycles", "1", "--setups", str(tmp_path / "setups")]
+    assert cli.main([*base, "-o", str(tmp_path / "a.rrd")]) == 0
+    assert "[set-up] stored as setup-" in capsys.readouterr().err
+    assert cli.main([*base, "-o", str(tmp_path / "b.rrd"), "--set", "load.dF=130"]) == 0
+    assert "[set-up] taken from setup-" in capsys.readouterr().err
+    code = cli.main(["run", "--resume", str(tmp_path / "b.rrd"), "--setups", str(tmp_path)])
+    assert code == 2 and "--setups" in capsys.readouterr().err
