@@ -433,6 +433,7 @@ id = "stuck"
     assert "[sweep] failed" in captured.err and "[sweep] started  ok_f40" in captured.err
     log = (out / "stuck_f40.log").read_text()
     assert "Traceback" in log and "did not reach equilibrium" in log
+    assert "(batch index 0, seed 7, dt 2e-06 s): deposition did not reach equilibrium" in log
     assert "[deposition]" in (out / "ok_f40.log").read_text()
 
 

@@ -538,7 +538,8 @@ class Simulation:
                     self.observer.on_phase(s, phase + " done", info)
                 elif elapsed[s] > max_time_of(st):
                     raise SimulationError(
-                        f"scene '{st.scene.name}': {phase} did not reach equilibrium within "
+                        f"scene '{st.scene.name}' (batch index {s}, seed {st.scene.seed}, dt "
+                        f"{dt:.3g} s): {phase} did not reach equilibrium within "
                         f"{max_time_of(st):.3g} s of simulated time (rms grain speed "
                         f"{v_rms:.3g} m/s, limit {pr.v_rms:.3g}; fastest grain "
                         f"{vmax:.3g} m/s, limit {pr.v_max:.3g}); raise protocol.max_time or "
