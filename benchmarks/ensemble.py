@@ -8,9 +8,12 @@ values), and compares the ensembles: the mean settlement curve per cycle and its
 error, and the log-law ``B`` of each run, its mean and standard error.
 
     python benchmarks/ensemble.py [--scene assets/scenes/quick.toml] [--seeds 8]
-        [--cycles 20] [--dt 2e-6 5e-7] [--json runs/ensemble.json] [--plot FIG.png]
+        [--cycles 20] [--dt 2e-6 5e-7] [--skip-seeds K ...] [--json runs/ensemble.json]
+        [--plot FIG.png]
 
-The first ``--dt`` is the one under test, the last the reference.
+The first ``--dt`` is the one under test, the last the reference. ``--skip-seeds`` leaves
+seeds out of every time step's ensemble (a bed that cannot be set up at one of the steps
+stops the whole batch: the error names it); the output says which were left out.
 """
 
 from __future__ import annotations
@@ -47,11 +50,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=8)
     ap.add_argument("--cycles", type=int, default=20)
     ap.add_argument("--dt", type=float, nargs="+", default=[2e-6, 5e-7])
+    ap.add_argument("--skip-seeds", type=int, nargs="+", default=[], metavar="K")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--plot", type=Path)
     args = ap.parse_args(argv)
 
-    seeds = list(range(1, args.seeds + 1))
+    seeds = [k for k in range(1, args.seeds + 1) if k not in args.skip_seeds]
     cases = [(dt, seed) for dt in args.dt for seed in seeds]
     scenes = [load_scene(args.scene, [*args.overrides, f"seed={seed}", f"solver.dt={dt!r}",
                                       "record.openings=false"]) for dt, seed in cases]
@@ -66,7 +70,9 @@ def main(argv: list[str] | None = None) -> int:
              for dt in args.dt}
     ref = stats[args.dt[-1]]
     span = float(np.ptp(ref["mean"]))
-    print(f"{args.seeds} seeds x {len(args.dt)} time steps, {args.cycles} cycles, "
+    left_out = (f" (seeds {', '.join(map(str, args.skip_seeds))} left out)"
+                if args.skip_seeds else "")
+    print(f"{len(seeds)} seeds{left_out} x {len(args.dt)} time steps, {args.cycles} cycles, "
           f"one batch: {wall:.0f} s wall")
     print("| dt (s) | final settlement, mean +- se (mm) | median (mm) | run-to-run spread / "
           "range | mean curve vs reference, RMS / range | B mean +- se (mm) | median B (mm) | "
@@ -92,6 +98,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"scene": args.scene, "cycles": args.cycles,
+                                         "overrides": args.overrides,
+                                         "skipped_seeds": args.skip_seeds,
                                          "wall_s": wall, "rows": rows}, indent=1))
     if args.plot:
         import matplotlib
