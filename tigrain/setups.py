@@ -161,12 +161,11 @@ def shared_setup(sim: Simulation, folder: str | os.PathLike[str],
 
 
 def _write(path: Path, sim: Simulation, tape: _Tape) -> None:
-    host = [{k: getattr(st, k) for k in Simulation.HOST_FIELDS} for st in sim.states]
+    fields, params, host = sim.state()
     doc = {"format": SETUP_FORMAT, "code": code_fingerprint(),
            "keys": setup_keys(sim.scenes[0]),
            "made_by": sim.scenes[0].name, "wall_time_s": float(sim.wall_time["setup"]),
-           "fields": sim.engine.state_arrays(), "params": sim.params.copy(), "host": host,
-           "tape": tape.calls}
+           "fields": fields, "params": params, "host": host, "tape": tape.calls}
     tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
     try:
         with open(tmp, "wb") as fh:
@@ -193,9 +192,7 @@ def _read(path: Path) -> dict | None:
 
 
 def _restore(sim: Simulation, doc: dict) -> None:
-    sim.engine.restore_arrays(doc["fields"])
-    sim.params = np.array(doc["params"])
-    sim.restore_host(doc["host"])
+    sim.restore_state(doc["fields"], doc["params"], doc["host"], "a stored set-up")
     sim._write_params(0)  # this scene's own load (the set-up-free keys), phase flags kept
     sim._push_params()
     for name, args in doc["tape"]:

@@ -397,8 +397,7 @@ class Simulation:
         import json
         import os
 
-        state = self.engine.state_arrays()
-        host = [{k: _jsonable(getattr(st, k)) for k in self.HOST_FIELDS} for st in self.states]
+        state, _, host = self.state()
         meta = {"host": host, "compile_key": repr(self.layout),
                 "scenes": [st.scene.name for st in self.states], "extra": extra or {}}
         tmp = f"{path}.tmp"
@@ -416,18 +415,29 @@ class Simulation:
                 pass
             raise
 
-    def load_checkpoint(self, path) -> None:
-        """Restore a state written by :meth:`save_checkpoint` for the same batch layout."""
-        meta, fields, params = read_state(path, len(self.states))
+    def state(self) -> tuple[dict[str, np.ndarray], np.ndarray, list[dict]]:
+        """The whole state: engine fields, parameters (a copy) and each scene's host
+        bookkeeping (:attr:`HOST_FIELDS`, JSON-able); :meth:`restore_state` takes it back."""
+        host = [{k: _jsonable(getattr(st, k)) for k in self.HOST_FIELDS} for st in self.states]
+        return self.engine.state_arrays(), self.params.copy(), host
+
+    def restore_state(self, fields: dict[str, np.ndarray], params: np.ndarray,
+                      host: list[dict], source: str = "the state") -> None:
+        """Put back a :meth:`state` of this batch layout; ``source`` names it in errors."""
         try:  # the field shapes decide compatibility (the integrator may differ)
             self.engine.restore_arrays(fields)
         except (ValueError, KeyError) as exc:
-            raise SimulationError(f"checkpoint {path} does not fit this run: {exc} "
-                                  f"(written for {meta['compile_key']}, this run has "
+            raise SimulationError(f"{source} does not fit this run: {exc} (this run has "
                                   f"{self.layout!r})") from None
-        self.params = params
-        self.restore_host(meta["host"])
+        self.params = np.array(params)
+        self.restore_host(host)
         self._push_params()
+
+    def load_checkpoint(self, path) -> None:
+        """Restore a state written by :meth:`save_checkpoint` for the same batch layout."""
+        meta, fields, params = read_state(path, len(self.states))
+        self.restore_state(fields, params, meta["host"],
+                           f"checkpoint {path} (written for {meta['compile_key']})")
 
     def restore_host(self, host: list[dict]) -> None:
         """Put each scene's host bookkeeping (:attr:`HOST_FIELDS`) back from a checkpoint."""
