@@ -1090,7 +1090,7 @@ class Engine:
         iterations on one thread (``shared/design/platform.md``), so the loop runs over
         ``SCENE_PAD`` iterations a scene in blocks of that size, the first of each
         doing the scene's work: a batch then spreads over the thread pool. One scene runs
-        serially (a parallel launch costs 0.3-0.5 ms on the CPU, see Engine.read).
+        serially (a parallel launch costs 0.1-0.5 ms on the CPU, see Engine.read).
         """
         ti.loop_config(block_dim=SCENE_PAD, serialize=self.layout.n_scenes == 1)
         for t in range(self.layout.n_scenes * SCENE_PAD):
@@ -1300,7 +1300,7 @@ class Engine:
     def read(self, name: str, s: int | None = None) -> np.ndarray:
         """Field ``name`` as a new numpy array, or scene ``s``'s part of it (the field's
         first axis is the scene). The same values as ``to_numpy()`` (``[s]``); on the CPU
-        one serial copy (about 50 us, against 0.3-0.5 ms for ``to_numpy``'s parallel
+        one serial copy (about 50 us, against 0.1-0.5 ms for ``to_numpy``'s parallel
         launch); on a GPU ``to_numpy``."""
         fld = getattr(self, name)
         n = fld.n if isinstance(fld, ti.MatrixField) else 0
@@ -1339,7 +1339,7 @@ class Engine:
 
 # -- host reads: one serial loop a field --------------------------------------------------
 # ``Field.to_numpy`` runs a parallel loop, and a parallel launch of the CPU backend costs
-# 0.3-0.5 ms whatever its size; a serial loop into a numpy array costs about 50 us
+# 0.1-0.5 ms whatever its size; a serial loop into a numpy array costs about 50 us
 # (benchmarks/host_reads.py). A recorded run reads a dozen fields a frame.
 @ti.kernel
 def _read_field(field: ti.template(), n: ti.template(), out: ti.types.ndarray()):

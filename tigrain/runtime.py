@@ -34,7 +34,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
     if arch not in archs:
         raise TigrainError(f"arch {arch!r}: must be one of {', '.join(archs)}")
     # Taichi's advanced IR optimisations are off by default (TIGRAIN_TI_ADVANCED_OPT=1
-    # turns them on). On, they compile the engine's kernel in about 85 s instead of 2 s
+    # turns them on). On, they compile the engine's kernel in over a minute instead of 2 s
     # (cached afterwards), give other bits and no faster steps (docs/performance.md,
     # "Host reads and Taichi's advanced optimisations"). They once made results depend
     # on where launches split the step loop: a component load of a vector field element
