@@ -135,3 +135,39 @@ def test_a_collision_too_fast_for_the_step_stops_with_an_error(schedule):
     step = int(str(err.value).split("stopped at step ")[1].split()[0])
     # never before touching; soon after (0.2 mm of approach a step, a limit of 0.5 mm)
     assert first_touch < step < first_touch + 20
+
+
+@pytest.mark.parametrize("schedule", ["scene", "grain"])
+def test_a_non_finite_state_stops_with_an_error_naming_the_grain(schedule):
+    """A NaN put into one grain's velocity (what a blow-up leaves) is caught at the next
+    step's check, never carried on silently: the error names the state, the grain and the
+    likely cause."""
+    sc = two_grain_scene(f"solver.schedule={schedule}")
+    sim = Simulation(sc)
+    c = 0.5 * sc.container.width
+    sim.set_state(0, pos=np.array([[c - 0.02, 0.05], [c + 0.02, 0.05]]), angle=np.zeros(2),
+                  vel=np.array([[0.0, 0.0], [np.nan, 0.0]]))
+    with pytest.raises(SimulationError, match=r"stopped at step \d+ .*non-finite position "
+                                              r"or velocity at grain 1.*likely cause: the "
+                                              r"time step is too large"):
+        sim.step(10)
+
+
+@pytest.mark.parametrize("schedule", ["scene", "grain"])
+def test_a_grain_leaving_the_container_stops_with_an_error(schedule):
+    """A grain thrown upwards at 20 m/s from 1 cm below the container's top reaches it
+    after 0.5 ms: the run stops there, at that step, naming the grain (its position is
+    not clamped back)."""
+    sc = two_grain_scene(f"solver.schedule={schedule}")
+    sim = Simulation(sc)
+    c = 0.5 * sc.container.width
+    top = sc.container.height
+    sim.set_state(0, pos=np.array([[c - 0.02, 0.05], [c + 0.02, top - 0.01]]),
+                  angle=np.zeros(2), vel=np.array([[0.0, 0.0], [0.0, 20.0]]))
+    with pytest.raises(SimulationError, match=r"stopped at step \d+ .*a grain left the "
+                                              r"container at grain 1") as err:
+        for _ in range(10):
+            sim.step(100)
+    step = int(str(err.value).split("stopped at step ")[1].split()[0])
+    crossing = 0.01 / (20.0 * sc.solver.dt)  # steps to the top (gravity: 1 um less)
+    assert 0.99 * crossing <= step <= 1.01 * crossing

@@ -41,9 +41,12 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
     # (`field[s][1]`) after a whole-vector store in the same serial loop read stale
     # values; the engine now loads whole vectors (Engine.sleeper_q_y and friends) and
     # tests/test_batch.py checks split invariance.
+    # Taichi's fast math (on by default) lets LLVM contract multiply-adds and assume no
+    # NaN; TIGRAIN_TI_FAST_MATH=0 turns it off for experiments (docs/performance.md).
     kwargs = dict(arch=archs[arch], default_fp=ti.f64 if precision == "f64" else ti.f32,
                   default_ip=ti.i32, debug=debug, log_level=ti.WARN,
-                  advanced_optimization=os.environ.get("TIGRAIN_TI_ADVANCED_OPT") == "1")
+                  advanced_optimization=os.environ.get("TIGRAIN_TI_ADVANCED_OPT") == "1",
+                  fast_math=os.environ.get("TIGRAIN_TI_FAST_MATH", "1") != "0")
     if threads:
         kwargs["cpu_max_num_threads"] = int(threads)
     ti.init(**kwargs)
