@@ -10,7 +10,8 @@ error, and the log-law ``B`` of each run, its mean and standard error.
 
     python benchmarks/ensemble.py [--scene assets/scenes/quick.toml] [--seeds 8]
         [--cycles 20] [--first-seed 1] [--dt 2e-6 5e-7 | --variant KEY=V[,KEY=V] ...]
-        [--skip-seeds K ...] [--same-beds] [--json runs/ensemble.json] [--plot FIG.png]
+        [--skip-seeds K ...] [--same-beds [loaded|deposited]] [--json runs/ensemble.json]
+        [--plot FIG.png]
     python benchmarks/ensemble.py --combine A.json B.json ... [--json ALL.json] [--plot FIG.png]
 
 The first ``--dt`` is the one under test, the last the reference. ``--variant`` (repeated)
@@ -21,7 +22,11 @@ ensemble (a bed that cannot be set up at one of the steps stops the whole batch:
 names it); the output says which were left out.
 
 ``--same-beds`` pairs the runs: each seed's bed is deposited and statically loaded once, at
-the first variant's settings, and every variant loads that same bed. The bed-to-bed spread then
+the first variant's settings, and every variant loads that same bed. ``--same-beds
+deposited`` shares the deposited bed only: each variant settles it again (to the
+deposition criterion, at once for a bed already at rest), places its sleeper and carries
+its own static load, which a variant of the contact stiffness needs (a statically loaded
+bed's overlaps, taken over by stiffer contacts, would throw the sleeper up). The bed-to-bed spread then
 drops out of the differences between steps: what is left is the load's own spread (the
 chaos of one bed) and the step's effect. The output adds, per variant, the mean paired
 difference to the reference of the final settlement and of ``B``, with their standard
@@ -86,7 +91,7 @@ def label(variant: list[str]) -> str:
 
 
 def run(scene: str, overrides: list[str], seeds: list[int], variants: list[list[str]],
-        cycles: int, same_beds: bool) -> tuple[np.ndarray, np.ndarray, float]:
+        cycles: int, same_beds: str | None) -> tuple[np.ndarray, np.ndarray, float]:
     """Settlement per cycle (m), shape (len(variants), len(seeds), cycles), the sleeper's
     height over the first cycle, relative to its start (m, (variants, seeds, samples of a
     cycle)), and the wall time. Scene ``j K + k`` of the batch is variant ``j`` of seed
@@ -99,13 +104,13 @@ def run(scene: str, overrides: list[str], seeds: list[int], variants: list[list[
     sim = Simulation(scenes, observer=log)
     if same_beds:
         beds = Simulation(scenes[:len(seeds)], observer=SampleLog(len(seeds)))
-        beds.setup()
+        beds.setup() if same_beds == "loaded" else beds.deposit()
         shapes = {k: v.shape for k, v in sim.engine.state_arrays().items()}
         sim.restore_state(*tile_state(beds.state(), len(variants), shapes),
                           source=f"the beds set up with {label(variants[0])}")
         del beds
-    else:
-        sim.setup()
+    if same_beds != "loaded":
+        sim.setup()  # deposited beds: settled again at once, then each variant's sleeper
     sim.load_cycles(cycles)
     wall = time.perf_counter() - t0
     h = np.array([log.cycles(s)["settlement"] for s in range(len(scenes))])
@@ -120,17 +125,9 @@ def run(scene: str, overrides: list[str], seeds: list[int], variants: list[list[
 STUDY_KEYS = ("scene", "overrides", "cycles", "variants", "same_beds")
 
 
-def read_part(path: Path) -> dict:
-    """One ``--json`` output; one written with ``dts`` (time steps only) reads as variants."""
-    part = json.loads(Path(path).read_text())
-    if "variants" not in part:
-        part["variants"] = [[f"solver.dt={dt!r}"] for dt in part.pop("dts")]
-    return part
-
-
 def combine(paths: list[Path]) -> tuple[dict, np.ndarray]:
     """Join the ``--json`` outputs of parts of one study: (study, h in m)."""
-    parts = [read_part(p) for p in paths]
+    parts = [json.loads(Path(p).read_text()) for p in paths]
     for p, part in zip(paths[1:], parts[1:]):
         for key in STUDY_KEYS:
             if part.get(key) != parts[0].get(key):
@@ -198,7 +195,8 @@ def report(study: dict, h: np.ndarray, json_path: Path | None, plot: Path | None
     span = float(np.ptp(ref["mean"]))
     left_out = (f" (seeds {', '.join(map(str, study['skipped_seeds']))} left out)"
                 if study["skipped_seeds"] else "")
-    pairing = f", same beds (set up with {names[0]})" if study["same_beds"] else ""
+    pairing = (f", same {study['same_beds']} beds (set up with {names[0]})"
+               if study["same_beds"] else "")
     walls = study["wall_s"] if isinstance(study["wall_s"], list) else [study["wall_s"]]
     print(f"{len(seeds)} seeds{left_out} x {len(variants)} variants, {cycles} cycles"
           f"{pairing}: {' + '.join(f'{w:.0f}' for w in walls)} s wall")
@@ -284,7 +282,8 @@ def report(study: dict, h: np.ndarray, json_path: Path | None, plot: Path | None
         if study["same_beds"]:  # each bed's B across the variants
             ax[1].plot(np.arange(len(names)) + 0.15, 1e3 * np.array([st["B"] for st in stats]),
                        color="0.5", alpha=0.3, lw=0.6)
-        beds = "the same beds in every variant" if study["same_beds"] else "own beds"
+        beds = (f"the same {study['same_beds']} beds in every variant" if study["same_beds"]
+                else "own beds")
         ax[0].set(xlabel="cycle n", ylabel="settlement (mm)", xscale="log",
                   title=f"{len(seeds)} seeds a variant, {beds} (thin: single runs)")
         ax[0].legend(fontsize=8)
@@ -311,9 +310,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--variant", action="append", metavar="KEY=V[,KEY=V]",
                     help="a variant by its overrides (repeat; instead of --dt)")
     ap.add_argument("--skip-seeds", type=int, nargs="+", default=[], metavar="K")
-    ap.add_argument("--same-beds", action="store_true",
+    ap.add_argument("--same-beds", nargs="?", const="loaded", choices=("loaded", "deposited"),
                     help="load each seed's one bed (set up as the first variant) in every "
-                         "variant")
+                         "variant: statically loaded (default) or only deposited")
     ap.add_argument("--combine", type=Path, nargs="+", metavar="JSON",
                     help="join the --json outputs of parts of one study instead of running")
     ap.add_argument("--json", type=Path)
