@@ -22,13 +22,13 @@ ensemble (a bed that cannot be set up at one of the steps stops the whole batch:
 names it); the output says which were left out.
 
 ``--same-beds`` pairs the runs: each seed's bed is deposited and statically loaded once, at
-the first variant's settings, and every variant loads that same bed. ``--same-beds
-deposited`` shares the deposited bed only: each variant settles it again (to the
-deposition criterion, at once for a bed already at rest), places its sleeper and carries
-its own static load, which a variant of the contact stiffness needs (a statically loaded
-bed's overlaps, taken over by stiffer contacts, would throw the sleeper up). The bed-to-bed spread then
-drops out of the differences between steps: what is left is the load's own spread (the
-chaos of one bed) and the step's effect. The output adds, per variant, the mean paired
+the first variant's settings, and every variant loads that same bed. The bed-to-bed
+spread then drops out of the differences between variants: what is left is the load's own
+spread (the chaos of one bed) and the variant's effect. ``--same-beds deposited`` shares
+the deposited bed only: each variant settles it again (to the deposition criterion, at
+once for a bed already at rest), places its sleeper and carries its own static load, which
+a variant of the contact stiffness needs (a statically loaded bed's overlaps, taken over
+by stiffer contacts, would throw the sleeper up). The output adds, per variant, the mean paired
 difference to the reference of the final settlement and of ``B``, with their standard
 errors, and the largest difference of one bed's first-cycle settlement: in the first cycle
 the runs of one bed have not yet parted by chaos, so it shows the variant's own error.
@@ -91,10 +91,12 @@ def label(variant: list[str]) -> str:
 
 
 def run(scene: str, overrides: list[str], seeds: list[int], variants: list[list[str]],
-        cycles: int, same_beds: str | None) -> tuple[np.ndarray, np.ndarray, float]:
+        cycles: int, same_beds: str | None
+        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Settlement per cycle (m), shape (len(variants), len(seeds), cycles), the sleeper's
     height over the first cycle, relative to its start (m, (variants, seeds, samples of a
-    cycle)), and the wall time. Scene ``j K + k`` of the batch is variant ``j`` of seed
+    cycle)), each run's median peak acceleration over its cycles (g, (variants, seeds)) and
+    the wall time. Scene ``j K + k`` of the batch is variant ``j`` of seed
     ``k``."""
     scenes = [load_scene(scene, [*overrides, f"seed={seed}", *variant,
                                  "record.openings=false"])
@@ -114,11 +116,13 @@ def run(scene: str, overrides: list[str], seeds: list[int], variants: list[list[
     sim.load_cycles(cycles)
     wall = time.perf_counter() - t0
     h = np.array([log.cycles(s)["settlement"] for s in range(len(scenes))])
+    a_peak = np.array([np.median(log.cycles(s)["peak_acceleration"])
+                       for s in range(len(scenes))])
     spc = scenes[0].record.samples_per_cycle
     y1 = np.array([log.channels(s)["sleeper_y"][:spc] - sim.states[s].y0
                    for s in range(len(scenes))])
     shape = (len(variants), len(seeds), -1)
-    return h.reshape(shape), y1.reshape(shape), wall
+    return h.reshape(shape), y1.reshape(shape), a_peak.reshape(len(variants), -1), wall
 
 
 #: what the parts of a combined study must agree on
@@ -127,6 +131,9 @@ STUDY_KEYS = ("scene", "overrides", "cycles", "variants", "same_beds")
 
 def combine(paths: list[Path]) -> tuple[dict, np.ndarray]:
     """Join the ``--json`` outputs of parts of one study: (study, h in m)."""
+    missing = [str(p) for p in paths if not Path(p).is_file()]
+    if missing:
+        raise SystemExit(f"no such part: {', '.join(missing)}")
     parts = [json.loads(Path(p).read_text()) for p in paths]
     for p, part in zip(paths[1:], parts[1:]):
         for key in STUDY_KEYS:
@@ -141,6 +148,8 @@ def combine(paths: list[Path]) -> tuple[dict, np.ndarray]:
                                                     for s in part["skipped_seeds"]}),
                  wall_s=[part["wall_s"] for part in parts], parts=[str(p) for p in paths])
     h = np.concatenate([1e-3 * np.array(part["h_mm"]) for part in parts], axis=1)
+    if all("a_peak_g" in part for part in parts):
+        study["a_peak_g"] = np.concatenate([part["a_peak_g"] for part in parts], axis=1).tolist()
     if all("y1_um" in part for part in parts):
         study["y1"] = np.concatenate([1e-6 * np.array(part["y1_um"]) for part in parts], axis=1)
     return study, h
@@ -202,10 +211,11 @@ def report(study: dict, h: np.ndarray, json_path: Path | None, plot: Path | None
           f"{pairing}: {' + '.join(f'{w:.0f}' for w in walls)} s wall")
     print("| variant | final settlement, mean +- se (mm) | median (mm) | run-to-run spread / "
           "range | mean curve vs reference, RMS / range | B mean +- se (mm) | median B (mm) | "
-          "B vs reference |")
-    print("|---|---|---|---|---|---|---|---|")
+          "B vs reference | median peak a (g) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    a_peak = np.array(study["a_peak_g"]) if "a_peak_g" in study else None
     rows = []
-    for name, variant, hs, st in zip(names, variants, h, stats):
+    for j, (name, variant, hs, st) in enumerate(zip(names, variants, h, stats)):
         spread = float(np.sqrt(((hs - st["mean"]) ** 2).mean()) / span)
         diff = float(np.sqrt(((st["mean"] - ref["mean"]) ** 2).mean()) / span)
         db = st["B_mean"] - ref["B_mean"]
@@ -219,7 +229,8 @@ def report(study: dict, h: np.ndarray, json_path: Path | None, plot: Path | None
         print(f"| {name} | {1e3 * st['mean'][-1]:.3f} +- {1e3 * st['se'][-1]:.3f} | "
               f"{1e3 * np.median(hs[:, -1]):.3f} | {spread:.1%} | {diff:.1%} | "
               f"{1e3 * st['B_mean']:.3f} +- {1e3 * st['B_se']:.3f} | "
-              f"{1e3 * np.median(st['B']):.4f} | {1e3 * db:+.3f} +- {1e3 * se_db:.3f} |")
+              f"{1e3 * np.median(st['B']):.4f} | {1e3 * db:+.3f} +- {1e3 * se_db:.3f} | "
+              f"{'-' if a_peak is None else f'{np.median(a_peak[j]):.2f}'} |")
     if study["same_beds"]:
         h_ref = h[-1, :, -1]
         print(f"\nPaired by bed, against {names[-1]} (mean final settlement "
@@ -282,10 +293,9 @@ def report(study: dict, h: np.ndarray, json_path: Path | None, plot: Path | None
         if study["same_beds"]:  # each bed's B across the variants
             ax[1].plot(np.arange(len(names)) + 0.15, 1e3 * np.array([st["B"] for st in stats]),
                        color="0.5", alpha=0.3, lw=0.6)
-        beds = (f"the same {study['same_beds']} beds in every variant" if study["same_beds"]
-                else "own beds")
+        beds = (f"the same {study['same_beds']} beds" if study["same_beds"] else "own beds")
         ax[0].set(xlabel="cycle n", ylabel="settlement (mm)", xscale="log",
-                  title=f"{len(seeds)} seeds a variant, {beds} (thin: single runs)")
+                  title=f"{len(seeds)} seeds a variant, {beds}; thin: single runs")
         ax[0].legend(fontsize=8)
         ax[1].set(xticks=range(len(names)), ylabel="B (mm)",
                   title="B of each run; mean +- standard error")
@@ -332,11 +342,12 @@ def main(argv: list[str] | None = None) -> int:
             ap.error("a study needs two variants or more (the last is the reference)")
         seeds = [k for k in range(args.first_seed, args.first_seed + args.seeds)
                  if k not in args.skip_seeds]
-        h, y1, wall = run(args.scene, args.overrides, seeds, variants, args.cycles,
+        h, y1, a_peak, wall = run(args.scene, args.overrides, seeds, variants, args.cycles,
                           args.same_beds)
         study = {"scene": args.scene, "overrides": args.overrides, "cycles": args.cycles,
                  "variants": variants, "same_beds": args.same_beds, "seeds": seeds,
-                 "skipped_seeds": args.skip_seeds, "wall_s": wall, "y1": y1}
+                 "skipped_seeds": args.skip_seeds, "wall_s": wall, "y1": y1,
+                 "a_peak_g": a_peak.tolist()}
     report(study, h, args.json, args.plot)
     return 0
 
