@@ -451,7 +451,12 @@ class Simulation:
         contacts with their history are taken over; what this layout holds and the
         checkpoint's does not (the Gear derivatives of a Verlet state, say) restarts from
         zero, and every parameter comes from this run's scenes. Returns the fields not
-        taken over. The checkpoint must hold as many scenes and grains."""
+        taken over. The checkpoint must hold as many scenes and grains.
+
+        The overlaps are taken over as they are: with other contact stiffnesses they carry
+        other forces, and a statically loaded bed taken over by contacts four times as
+        stiff throws its sleeper up by some hundred micrometres (``benchmarks/ensemble.py
+        --same-beds deposited`` re-settles a deposited bed instead)."""
         meta, arrays, params = read_state(path, len(self.states))
         sleeper_on = params[:, Engine.P_SLEEPER_ON]
         arrays.pop("param", None)
