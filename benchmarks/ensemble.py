@@ -28,10 +28,11 @@ spread (the chaos of one bed) and the variant's effect. ``--same-beds deposited`
 the deposited bed only: each variant settles it again (to the deposition criterion, at
 once for a bed already at rest), places its sleeper and carries its own static load, which
 a variant of the contact stiffness needs (a statically loaded bed's overlaps, taken over
-by stiffer contacts, would throw the sleeper up). The output adds, per variant, the mean paired
-difference to the reference of the final settlement and of ``B``, with their standard
-errors, and the largest difference of one bed's first-cycle settlement: in the first cycle
-the runs of one bed have not yet parted by chaos, so it shows the variant's own error.
+by stiffer contacts, throw the sleeper up: ``benchmarks/stiffness_takeover.py``). The
+output adds, per variant, the mean paired difference to the reference of the final
+settlement and of ``B``, with their standard errors, and the largest difference of one
+bed's first-cycle settlement: in the first cycle the runs of one bed have not yet parted
+by chaos, so it shows the variant's own error.
 
 Seeds ``--first-seed`` .. ``--first-seed + --seeds - 1`` run. Parts of one study run as
 separate processes (a seed range each, ``TIGRAIN_THREADS=1``) and are joined with

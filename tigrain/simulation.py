@@ -454,8 +454,9 @@ class Simulation:
         taken over. The checkpoint must hold as many scenes and grains.
 
         The overlaps are taken over as they are: with other contact stiffnesses they carry
-        other forces, and a statically loaded bed taken over by contacts four times as
-        stiff throws its sleeper up by some hundred micrometres (``benchmarks/ensemble.py
+        other forces: the bench's statically loaded bed taken over by contacts four times
+        as stiff lifts its sleeper by 0.33 mm in 5 ms, where at its own stiffness it sinks
+        by 0.02 mm (``benchmarks/stiffness_takeover.py``; ``benchmarks/ensemble.py
         --same-beds deposited`` re-settles a deposited bed instead)."""
         meta, arrays, params = read_state(path, len(self.states))
         sleeper_on = params[:, Engine.P_SLEEPER_ON]
