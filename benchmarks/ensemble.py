@@ -84,11 +84,17 @@ def paired_differences(x: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
     return float(d.mean()), float(d.std(ddof=1) / np.sqrt(len(d)))
 
 
+def time_step(variant: list[str]) -> float | None:
+    """The time step of a variant that sets the time step alone, else None."""
+    if len(variant) == 1 and variant[0].startswith("solver.dt="):
+        return float(variant[0].split("=", 1)[1])
+    return None
+
+
 def label(variant: list[str]) -> str:
     """A variant's name: ``dt 2e-06`` for a time step alone, else its overrides."""
-    if len(variant) == 1 and variant[0].startswith("solver.dt="):
-        return f"dt {float(variant[0].split('=', 1)[1]):g}"
-    return ", ".join(variant)
+    dt = time_step(variant)
+    return ", ".join(variant) if dt is None else f"dt {dt:g}"
 
 
 def run(scene: str, overrides: list[str], seeds: list[int], variants: list[list[str]],
@@ -183,8 +189,7 @@ def first_cycle_trajectory(y1: np.ndarray, variants: list[list[str]], names: lis
           f"the RMS over a bed's samples; the reference's own {1e6 * scale:.2f} um):")
     print("| variant | difference (um) | relative | order from the next step |")
     print("|---|---|---|---|")
-    dts = [float(v[0].split("=", 1)[1]) if names[k].startswith("dt ") else None
-           for k, v in enumerate(variants)]
+    dts = [time_step(v) for v in variants]
     by_dt = sorted((dt, e) for dt, e in zip(dts, rms) if dt is not None)
     for k, (row, e) in enumerate(zip(rows, rms)):
         order = ""
@@ -253,8 +258,8 @@ def report(study: dict, h: np.ndarray, json_path: Path | None, plot: Path | None
                   f"{1e3 * db:+.3f} +- {1e3 * se_b:.3f} | "
                   f"{db / ref['B_mean']:+.1%} +- {se_b / ref['B_mean']:.1%} | "
                   f"{1e6 * d1:.3f} | {d1 / first_ref.mean():.2%} |")
-        dts = [float(v[0].split("=", 1)[1]) for v in variants if label(v).startswith("dt ")]
-        if len(dts) == len(variants) > 2:
+        dts = [time_step(v) for v in variants]
+        if None not in dts and len(dts) > 2:
             span = dts[0] - dts[-1]
             print(f"\nTrend in the time step over all {len(dts)} steps, each bed its own "
                   f"level: {names[0]} against {names[-1]}, from the fitted slope:")
