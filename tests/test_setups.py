@@ -101,3 +101,32 @@ def test_tigrain_run_shares_set_ups_through_a_folder(tmp_path, capsys):
     assert "[set-up] taken from setup-" in capsys.readouterr().err
     code = cli.main(["run", "--resume", str(tmp_path / "b.rrd"), "--setups", str(tmp_path)])
     assert code == 2 and "--setups" in capsys.readouterr().err
+
+
+def test_paired_ensemble_beds_are_the_plain_runs_to_the_bit():
+    """``benchmarks/ensemble.py --same-beds``: the beds set up once and tiled along the
+    batch's scene axis for every variant give the first variant exactly what the same
+    scenes give when they set up their own beds, and the other variant (another step)
+    starts from the same bed (same first samples' heights, other results)."""
+    import sys
+
+    import numpy as np
+
+    from tigrain.simulation import SampleLog, Simulation
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import ensemble
+
+    seeds = [1, 2]
+    variants = [["solver.dt=2e-6"], ["solver.dt=1e-6"]]
+    h, y1, _, _ = ensemble.run(SCENE, [], seeds, variants, 3, "loaded")
+    scenes = [load_scene(SCENE, [f"seed={s}", "solver.dt=2e-6", "record.openings=false"])
+              for s in seeds]
+    log = SampleLog(len(scenes))
+    sim = Simulation(scenes, observer=log)
+    sim.setup()
+    sim.load_cycles(3)
+    plain = np.array([log.cycles(s)["settlement"] for s in range(len(seeds))])
+    assert np.array_equal(h[0], plain)
+    assert not np.array_equal(h[1], plain)
+    assert np.abs(y1[1, :, 0] - y1[0, :, 0]).max() < 1e-8  # one bed, 1 % of a cycle on
