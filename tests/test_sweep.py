@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -434,6 +435,10 @@ id = "stuck"
     log = (out / "stuck_f40.log").read_text()
     assert "Traceback" in log and "did not reach equilibrium" in log
     assert "(batch index 0, seed 7, dt 2e-06 s): deposition did not reach equilibrium" in log
+    # which criterion failed: the speeds at the end, and how long all held against `hold`
+    assert re.search(r"at the end: rms grain speed [-+.\de]+ m/s, limit 0\.002; fastest "
+                     r"grain [-+.\de]+ m/s, limit 0\.05; all below their limits for at most "
+                     r"0 ms at a time, protocol\.hold asks 5 ms\)", log)
     assert "[deposition]" in (out / "ok_f40.log").read_text()
 
 

@@ -510,6 +510,7 @@ class Simulation:
             self._write_params(s, dt=st.scene.solver.dt)
         self._push_params()
         held = np.zeros(S)
+        longest = np.zeros(S)  # the longest time the criterion held, for the error
         elapsed = np.zeros(S)
         done = np.zeros(S, dtype=bool)
         frame_every = np.zeros(S)
@@ -532,10 +533,10 @@ class Simulation:
                 pr = st.scene.protocol
                 ke, vmax = ch["kinetic"][-1], ch["v_max"][-1]
                 v_rms = math.sqrt(2.0 * ke / st.grains["mass"].sum())
-                calm = v_rms < pr.v_rms and vmax < pr.v_max
-                if with_sleeper:
-                    calm = calm and abs(ch["sleeper_v"][-1]) < pr.v_max
+                v_sleeper = abs(ch["sleeper_v"][-1]) if with_sleeper else 0.0
+                calm = v_rms < pr.v_rms and vmax < pr.v_max and v_sleeper < pr.v_max
                 held[s] = held[s] + steps[s] * dt if calm else 0.0
+                longest[s] = max(longest[s], held[s])
                 samples = {k: v.copy() for k, v in ch.items()}
                 samples["time"] = np.array([st.setup_time])
                 self.observer.on_samples(s, "setup_time", samples)
@@ -553,13 +554,17 @@ class Simulation:
                     self.observer.on_frame(s, "setup_time", st.setup_time, self.snapshot(s))
                     self.observer.on_phase(s, phase + " done", info)
                 elif elapsed[s] > max_time_of(st):
+                    sleeper = (f"; sleeper {v_sleeper:.3g} m/s, limit {pr.v_max:.3g}"
+                               if with_sleeper else "")
                     raise SimulationError(
                         f"scene '{st.scene.name}' (batch index {s}, seed {st.scene.seed}, dt "
                         f"{dt:.3g} s): {phase} did not reach equilibrium within "
-                        f"{max_time_of(st):.3g} s of simulated time (rms grain speed "
-                        f"{v_rms:.3g} m/s, limit {pr.v_rms:.3g}; fastest grain "
-                        f"{vmax:.3g} m/s, limit {pr.v_max:.3g}); raise protocol.max_time or "
-                        "protocol.static_max_time, or relax protocol.v_rms / v_max",
+                        f"{max_time_of(st):.3g} s of simulated time (at the end: rms grain "
+                        f"speed {v_rms:.3g} m/s, limit {pr.v_rms:.3g}; fastest grain "
+                        f"{vmax:.3g} m/s, limit {pr.v_max:.3g}{sleeper}; all below their "
+                        f"limits for at most {1e3 * longest[s]:.3g} ms at a time, "
+                        f"protocol.hold asks {1e3 * pr.hold:.3g} ms); raise protocol.max_time "
+                        "or protocol.static_max_time, or relax protocol.v_rms / v_max",
                         scene_index=s)
             done_frac = float(np.mean(done))
             self.observer.on_progress(done_frac, 1.0, {"phase": phase,
