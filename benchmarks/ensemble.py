@@ -113,7 +113,10 @@ def run(scene: str, overrides: list[str], seeds: list[int], variants: list[list[
     sim = Simulation(scenes, observer=log)
     if same_beds:
         beds = Simulation(scenes[:len(seeds)], observer=SampleLog(len(seeds)))
-        beds.setup() if same_beds == "loaded" else beds.deposit()
+        if same_beds == "loaded":
+            beds.setup()
+        else:
+            beds.deposit()
         shapes = {k: v.shape for k, v in sim.engine.state_arrays().items()}
         sim.restore_state(*tile_state(beds.state(), len(variants), shapes),
                           source=f"the beds set up with {label(variants[0])}")

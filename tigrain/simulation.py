@@ -453,8 +453,8 @@ class Simulation:
         zero, and every parameter comes from this run's scenes. Returns the fields not
         taken over. The checkpoint must hold as many scenes and grains.
 
-        The overlaps are taken over as they are: with other contact stiffnesses they carry
-        other forces: the bench's statically loaded bed taken over by contacts four times
+        The overlaps are taken over as they are, so with other contact stiffnesses they
+        carry other forces: the bench's statically loaded bed taken over by contacts four times
         as stiff lifts its sleeper by 0.33 mm in 5 ms, where at its own stiffness it sinks
         by 0.02 mm (``benchmarks/stiffness_takeover.py``; ``benchmarks/ensemble.py
         --same-beds deposited`` re-settles a deposited bed instead)."""
