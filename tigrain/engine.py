@@ -86,7 +86,7 @@ ACC_CHANNELS = ("int_y", "int_permanent", "int_contacts", "peak_abs_a", "peak_a"
 AC = {name: k for k, name in enumerate(ACC_CHANNELS)}
 ACC_STRIDE = 16  # row length of Engine.acc (a multiple of a cache line)
 SCENE_PAD = 1024  # loop iterations a scene in the batch kernels (see Engine.advance)
-N_PARAMS = 25  # length of a scene's row of run-time parameters (Engine.P_*)
+N_PARAMS = 26  # length of a scene's row of run-time parameters (Engine.P_*)
 
 
 @dataclass(frozen=True)
@@ -113,6 +113,7 @@ class Layout:
     sample_capacity: int = 16
     schedule: str = "scene"  # "scene" (scene-serial) or "grain" (grain-parallel)
     pair_gaps: bool = True  # skip pairs apart since the build (Engine.pair_gap); tests: off
+    settle_damping: bool = False  # local damping compiled in (protocol.settle_damping > 0)
 
 
 #: Per-step statistics a grain-parallel step gathers per scene (``Engine.step_stat``).
@@ -221,7 +222,7 @@ class Engine:
     P_DT, P_KN, P_KT, P_MU, P_MU_WALL, P_ALPHA_N, P_ALPHA_T, P_GX, P_GY, P_WIDTH, \
         P_HEIGHT, P_F0, P_DF, P_OMEGA, P_LOAD_ON, P_SLEEPER_ON, P_SLEEPER_MASS, \
         P_SLEEPER_XL, P_SLEEPER_XR, P_SLEEPER_H, P_SKIN, P_CELL, P_MAX_DEPTH, \
-        P_PERM_AGE, P_EVENTS_ON = range(25)
+        P_PERM_AGE, P_EVENTS_ON, P_DAMP = range(26)
 
     # ==================================================================================
     # physics building blocks (ti.func) — shared by every schedule
@@ -856,6 +857,8 @@ class Engine:
         f = self.grain_force[s, i]
         m = self.grain_mass[s, i]
         a_new = vec3(f[0] / m + g[0], f[1] / m + g[1], f[2] / self.grain_inertia[s, i])
+        if ti.static(self.layout.settle_damping):
+            a_new = self.local_damping(s, a_new, self.grain_v[s, i])
         if ti.static(self.layout.integrator == "gear"):
             q, v, a, d3, d4, d5 = gear_correct(
                 self.grain_q[s, i], self.grain_v[s, i], self.grain_a[s, i],
@@ -871,6 +874,26 @@ class Engine:
         ref = self.grain_ref[s, i]
         if (vec2(q[0], q[1]) - vec2(ref[0], ref[1])).norm_sqr() > half_skin2:
             self.rebuild[s] = 1  # (grain schedule: every writer writes 1)
+
+    @ti.func
+    def local_damping(self, s, a, v):
+        """The acceleration ``a`` of a grain moving at ``v`` under the set-up phases' local
+        damping (``protocol.settle_damping``, Cundall's: each component of the
+        unbalanced force loses the fraction ``alpha`` of its magnitude against that
+        component's velocity), ``a`` itself while ``alpha`` = 0 (loading). A static
+        equilibrium (``a`` = 0) is left where it is; a grain oscillating about one keeps
+        the fraction ``(1 - alpha) / (1 + alpha)`` of its amplitude a cycle. The sleeper
+        is not damped: it carries the prescribed load, and damped it would stay below
+        the criterion's speed for longer than ``protocol.hold`` before it lands."""
+        alpha = self.param[s, Engine.P_DAMP]
+        out = a
+        if alpha > 0.0:
+            for k in ti.static(range(3)):
+                if v[k] > 0.0:
+                    out[k] = a[k] - alpha * ti.abs(a[k])
+                elif v[k] < 0.0:
+                    out[k] = a[k] + alpha * ti.abs(a[k])
+        return out
 
     @ti.func
     def correct_sleeper(self, s, dt, load):

@@ -49,6 +49,10 @@ def fraction_open(v):
     return None if 0 < v <= 1 else "must be in (0, 1]"
 
 
+def fraction_below_one(v):
+    return None if 0 <= v < 1 else "must be in [0, 1)"
+
+
 def one_of(*options):
     def check(v):
         return None if v in options else f"must be one of {', '.join(map(repr, options))}"
@@ -175,6 +179,16 @@ class Protocol:
                          check=positive)
     static_max_time: float = _f(2.0, doc="static-load phase limit, s", check=positive)
     sample_interval: float = _f(5e-4, doc="equilibrium check interval, s", check=positive)
+    settle_damping: float = _f(0.0, doc="local damping of a deposition or static load "
+                                        "still moving after protocol.damping_after (Cundall's: "
+                                        "each grain's unbalanced force loses this fraction "
+                                        "against its velocity; the sleeper and the loading are "
+                                        "not damped): 0 = off, e.g. 0.7 for beds whose set-up "
+                                        "keeps oscillating (docs/model.md)",
+                               check=fraction_below_one)
+    damping_after: float = _f(1.0, doc="simulated time into a set-up phase after which "
+                                       "protocol.settle_damping comes on, s (a phase done "
+                                       "earlier is not damped at all)", check=non_negative)
 
 
 @dataclass(frozen=True)
@@ -474,6 +488,12 @@ def validate(scene: Scene) -> None:
         raise SceneError("record.frames_per_cycle", scene.record.frames_per_cycle,
                          "must divide record.samples_per_cycle "
                          f"({scene.record.samples_per_cycle})")
+    pr = scene.protocol
+    if pr.settle_damping > 0 and pr.damping_after >= max(pr.max_time, pr.static_max_time):
+        raise SceneError("protocol.damping_after", pr.damping_after,
+                         "must be below protocol.max_time and static_max_time "
+                         f"({pr.max_time}, {pr.static_max_time} s) for "
+                         "protocol.settle_damping to act")
     dt_crit = critical_time_step(scene)
     limit = scene.solver.dt_safety * dt_crit
     if scene.solver.dt > limit:
@@ -535,4 +555,5 @@ def compile_key(scene: Scene) -> tuple:
         key += [(name, f.name, getattr(section, f.name)) for f in fields(section)
                 if f.metadata.get("compile")]
     key.append(("derived", "friction_on", scene.friction_on))
+    key.append(("derived", "settle_damping_on", scene.protocol.settle_damping > 0))
     return tuple(key)

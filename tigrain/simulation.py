@@ -158,6 +158,7 @@ def layout_for(scenes: list[Scene]) -> Layout:
         sleeper=first.sleeper.enabled, energy=rec.energy, openings=rec.openings,
         openings_capacity=rec.openings_capacity,
         schedule=schedule_for(first.solver.schedule, first.solver.arch),
+        settle_damping=first.protocol.settle_damping > 0,
         sample_capacity=max(max(s.record.samples_per_cycle // s.record.frames_per_cycle
                                 for s in scenes), 1),
     )
@@ -269,6 +270,9 @@ class Simulation:
 
     def _write_params(self, s: int, *, dt: float | None = None, load_on: int | None = None,
                       sleeper_on: int | None = None) -> None:
+        """Scene s's row of run-time parameters from its scene; the phase flags (``dt``,
+        the load, the sleeper) change only where given (the set-up damping is the set-up
+        phases' own: :meth:`_settle`)."""
         sc = self.states[s].scene
         P = self.params[s]
         E = Engine
@@ -509,6 +513,17 @@ class Simulation:
             steps[s] = max(1, round(pr.sample_interval / st.scene.solver.dt))
             self._write_params(s, dt=st.scene.solver.dt)
         self._push_params()
+        try:
+            self._settle_until_calm(phase, max_time_of, with_sleeper, steps)
+        finally:  # the damping belongs to the set-up phases alone
+            self.params[:, Engine.P_DAMP] = 0.0
+            self._push_params()
+        # events of the set-up phases are not openings of the loaded bed
+        e.event_count.fill(0)
+
+    def _settle_until_calm(self, phase: str, max_time_of, with_sleeper: bool,
+                           steps: np.ndarray) -> None:
+        S = len(self.states)
         held = np.zeros(S)
         longest = np.zeros(S)  # the longest time the criterion held, for the error
         elapsed = np.zeros(S)
@@ -519,7 +534,17 @@ class Simulation:
             frame_every[s] = max_time_of(st) / n_frames
         next_frame = np.zeros(S)
         t_start = np.array([st.setup_time for st in self.states])
+        damped_from = [None] * S  # when the set-up damping came on (protocol.damping_after)
         while not done.all():
+            for s, st in enumerate(self.states):
+                pr = st.scene.protocol
+                if (pr.settle_damping > 0 and damped_from[s] is None and not done[s]
+                        and elapsed[s] >= pr.damping_after):
+                    damped_from[s] = float(elapsed[s])
+                    self.params[s, Engine.P_DAMP] = pr.settle_damping
+                    self._push_params()
+                    self.observer.on_phase(s, phase + " damped", {
+                        "time": damped_from[s], "settle_damping": pr.settle_damping})
             active = np.where(done, 0, steps)
             buf = self._advance(1, active)
             for s, st in enumerate(self.states):
@@ -547,6 +572,8 @@ class Simulation:
                     done[s] = True
                     info = {"time": elapsed[s], "v_rms": v_rms, "v_max": vmax,
                             "steps": int(round(elapsed[s] / dt))}
+                    if damped_from[s] is not None:
+                        info["damped_from"] = damped_from[s]
                     if phase == "deposition":
                         st.deposition = info
                     else:
@@ -564,13 +591,17 @@ class Simulation:
                         f"{vmax:.3g} m/s, limit {pr.v_max:.3g}{sleeper}; all below their "
                         f"limits for at most {1e3 * longest[s]:.3g} ms at a time, "
                         f"protocol.hold asks {1e3 * pr.hold:.3g} ms); raise protocol.max_time "
-                        "or protocol.static_max_time, or relax protocol.v_rms / v_max",
+                        "or protocol.static_max_time, or relax protocol.v_rms / v_max; a "
+                        "few grains oscillating in place for ever (the contact law's "
+                        "self-excited cycle, docs/model.md) come to rest with "
+                        "protocol.settle_damping (e.g. 0.7: on after protocol.damping_after "
+                        "of a set-up phase)"
+                        + (f" (it was {pr.settle_damping} from {damped_from[s]:.3g} s here)"
+                           if damped_from[s] is not None else ""),
                         scene_index=s)
             done_frac = float(np.mean(done))
             self.observer.on_progress(done_frac, 1.0, {"phase": phase,
                                                        "setup_time": float(elapsed.max())})
-        # events of the set-up phases are not openings of the loaded bed
-        e.event_count.fill(0)
 
     def deposit(self) -> None:
         """Phase 2: gravity deposition to the equilibrium criterion."""
@@ -798,6 +829,8 @@ def read_state(path, n_scenes: int | None = None
         meta = json.loads(str(data["meta"]))
         fields = {k[6:]: data[k] for k in data.files if k.startswith("field_")}
         params = data["params"].copy()
+    if params.shape[1] < N_PARAMS:  # written before the later parameters: they are off
+        params = np.pad(params, ((0, 0), (0, N_PARAMS - params.shape[1])))
     if n_scenes is not None and len(meta["host"]) != n_scenes:
         raise SimulationError(f"checkpoint {path} holds {len(meta['host'])} scenes, "
                               f"this run has {n_scenes}")
