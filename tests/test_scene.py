@@ -286,3 +286,22 @@ def test_an_unknown_schedule_is_refused_not_ignored():
     refused(["solver.schedule=gpu"], "solver.schedule", "'gpu'", "must be one of")
     for name in ("scene", "grain", "auto"):
         assert load_scene(None, [f"solver.schedule={name}"]).solver.schedule == name
+
+
+def test_the_key_reference_in_docs_is_current_and_lists_every_key():
+    """docs/scene-keys.md is what the scene's definitions give (regenerate it with
+    ``python -m tigrain.scene > docs/scene-keys.md``), and names every key with its
+    default and the validator's sentence of what is allowed."""
+    from pathlib import Path
+
+    from tigrain.scene import key_reference, load_scene, scene_to_flat
+
+    text = key_reference()
+    assert (Path(__file__).parents[1] / "docs" / "scene-keys.md").read_text() == text
+    for key in scene_to_flat(load_scene(None)):
+        if "." in key:
+            section, name = key.split(".")
+            block = text.split(f"## `[{section}]`")[1].split("## ")[0]
+            assert f"| `{name}` |" in block, key
+    assert "| `dt` | `2e-06` | > 0 |" in text
+    assert "| `integrator` | `\"verlet\"` | one of 'gear', 'verlet' | yes |" in text

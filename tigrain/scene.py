@@ -184,7 +184,8 @@ class Protocol:
                                         "each grain's unbalanced force loses this fraction "
                                         "against its velocity; the sleeper and the loading are "
                                         "not damped): 0 = off, e.g. 0.7 for beds whose set-up "
-                                        "keeps oscillating (docs/model.md)",
+                                        "keeps oscillating (docs/model.md); whether it is > 0 is "
+                                        "compile-time",
                                check=fraction_below_one)
     damping_after: float = _f(1.0, doc="simulated time into a set-up phase after which "
                                        "protocol.settle_damping comes on, s (a phase done "
@@ -547,6 +548,38 @@ def scene_to_toml(scene: Scene) -> str:
     return "\n".join(lines) + "\n"
 
 
+_KEY_REFERENCE_INTRO = """
+Every key a scene file (or `--set key=value`) may set, from the scene's own
+definitions (`tigrain/scene.py`; regenerate this file with `python -m tigrain.scene >
+docs/scene-keys.md`). Compile-time keys are baked into the kernels: scenes of one batch
+(a sweep's `--batch`, an ensemble) must agree on them; every other key is a run-time value.
+Top level: `name` (a non-empty string without slashes, used in output names) and `seed`
+(an integer >= 0; every random draw derives from it).
+"""
+
+
+def key_reference() -> str:
+    """Every scene key as a Markdown table (``docs/scene-keys.md``): its default, what
+    values are allowed (the validator's own sentence), whether it is compile-time, and
+    its meaning. ``python -m tigrain.scene`` prints it."""
+    lines = ["# Scene keys", "", *_KEY_REFERENCE_INTRO.strip().splitlines(), ""]
+    for section, cls in SECTION_TYPES.items():
+        lines += [f"## `[{section}]`", "", "| key | default | allowed | compile-time | meaning |",
+                  "| --- | --- | --- | --- | --- |"]
+        for f in fields(cls):
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            check = f.metadata.get("check")
+            allowed = ""
+            if check is not None:  # every check refuses NaN, with its sentence of the allowed
+                allowed = (check(float("nan")) or "").removeprefix("must be ")
+            compiled = "yes" if f.metadata.get("compile") else ""
+            doc = f.metadata.get("doc", "").replace("|", "\\|")
+            lines.append(f"| `{f.name}` | `{_toml_value(default)}` | {allowed} | {compiled} "
+                         f"| {doc} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
 def compile_key(scene: Scene) -> tuple:
     """The compile-time part of a scene: scenes with equal keys share one Engine."""
     key = []
@@ -557,3 +590,7 @@ def compile_key(scene: Scene) -> tuple:
     key.append(("derived", "friction_on", scene.friction_on))
     key.append(("derived", "settle_damping_on", scene.protocol.settle_damping > 0))
     return tuple(key)
+
+
+if __name__ == "__main__":
+    print(key_reference(), end="")
