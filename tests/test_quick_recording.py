@@ -40,6 +40,15 @@ def test_identity_and_scene(run):
     assert "[grains]" in run.scene_toml
 
 
+def test_setup_phase_times_without_damping(run):
+    from tigrain.sweep import setup_damped
+
+    for phase in ("deposition", "static"):
+        assert 0 < run.properties[f"setup.{phase}_time_s"] < run.scene["protocol.max_time"]
+        assert f"setup.{phase}_damped_from_s" not in run.properties
+    assert setup_damped(run.properties) is False
+
+
 def test_scalars_on_time_at_the_scene_rate(run):
     cycles, per_cycle = run.scene["load.cycles"], run.scene["record.samples_per_cycle"]
     f = run.scene["load.frequency"]

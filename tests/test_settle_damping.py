@@ -133,3 +133,25 @@ def test_a_checkpoint_written_before_the_damping_reads_with_it_off(tmp_path):
     assert params.shape == (1, Engine.P_DAMP + 1)
     assert params[0, Engine.P_DAMP] == 0.0
     np.testing.assert_array_equal(params[0, :Engine.P_DAMP], sim.params[0, :Engine.P_DAMP])
+
+
+def test_a_damped_set_up_is_in_the_recording(tmp_path):
+    """``quick.toml`` with the damping on from 1 ms into each set-up phase: the recording's
+    properties say when it came on, and the sweep's row reads it as damped."""
+    from analysis.io import load_run
+    from apps import cli
+    from tigrain.sweep import setup_damped
+
+    from pathlib import Path
+
+    quick = Path(__file__).parents[1] / "assets" / "scenes" / "quick.toml"
+    out = tmp_path / "damped.rrd"
+    assert cli.main(["run", str(quick), "--cycles", "1", "-o", str(out),
+                     "--set", "protocol.settle_damping=0.7",
+                     "--set", "protocol.damping_after=0.001", "--no-progress"]) == 0
+    props = load_run(out).properties
+    for phase in ("deposition", "static"):
+        assert 0.001 <= props[f"setup.{phase}_damped_from_s"] < 0.0016  # the first check past it
+        assert props[f"setup.{phase}_time_s"] > props[f"setup.{phase}_damped_from_s"]
+    assert setup_damped(props) is True
+    assert setup_damped({}) is None

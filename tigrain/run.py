@@ -662,6 +662,12 @@ def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,
             obs.close()
             for k, v in result.bed.items():
                 recorder.set_property(f"bed.{k}", float(v))
+            for name, phase in (("deposition", result.deposition), ("static", result.static)):
+                if "time" in phase:  # simulated time to the criterion, and the damping's start
+                    recorder.set_property(f"setup.{name}_time_s", float(phase["time"]))
+                if phase.get("damped_from") is not None:
+                    recorder.set_property(f"setup.{name}_damped_from_s",
+                                          float(phase["damped_from"]))
             recorder.set_property("wall_time_s", total)
             recorder.close(reason="completed", ok=True, footer=False)
             checkpoint_path(out).unlink(missing_ok=True)  # before the file changes (add_footer)

@@ -423,7 +423,8 @@ SUMMARY_COLUMNS = (
     "law_error", "granger_error",
 )
 #: Columns of every row besides the swept values (which come after ``run_id``).
-ROW_COLUMNS = ("run_id", "status", "error", "path", *SUMMARY_COLUMNS, "wall_time_s")
+ROW_COLUMNS = ("run_id", "status", "error", "path", *SUMMARY_COLUMNS, "setup_damped",
+               "wall_time_s")
 
 
 def readings(run) -> dict[str, Any]:
@@ -441,9 +442,21 @@ def readings(run) -> dict[str, Any]:
         out["readings_error"] = f"readings failed: {type(exc).__name__}: {exc}"
     else:
         out.update({k: summary.get(k) for k in SUMMARY_COLUMNS})
+    out["setup_damped"] = setup_damped(run.properties)
     wall = run.properties.get("wall_time_s")
     out["wall_time_s"] = None if wall is None else float(wall)
     return out
+
+
+def setup_damped(properties: Mapping[str, Any]) -> bool | None:
+    """Whether ``protocol.settle_damping`` came on in a set-up phase of the run whose
+    recording has these properties (None: a recording that does not say)."""
+    phases = ("deposition", "static")
+    if any(f"setup.{p}_damped_from_s" in properties for p in phases):
+        return True
+    if any(f"setup.{p}_time_s" in properties for p in phases):
+        return False
+    return None
 
 
 def result_row(spec: RunSpec, status: str, values: Mapping[str, Any] | None = None,
@@ -458,6 +471,7 @@ def result_row(spec: RunSpec, status: str, values: Mapping[str, Any] | None = No
     row: dict[str, Any] = {"run_id": spec.run_id, **spec.params, "status": status,
                            "error": error, "path": str(spec.path)}
     row.update({k: values.get(k) for k in SUMMARY_COLUMNS})
+    row["setup_damped"] = values.get("setup_damped")
     wall = values.get("wall_time_s")
     wall = wall_time_s if wall is None else wall
     row["wall_time_s"] = None if wall is None else float(wall)
