@@ -151,7 +151,7 @@ def test_scene_in_a_batch_records_what_it_records_alone(tmp_path_factory, tmp_pa
     """Two scenes of one Simulation, each recorded: the first equals the reference run."""
     from tigrain import SCHEMA_VERSION, __version__
     from tigrain.recorder import Recorder
-    from tigrain.run import Fanout, RecordingObserver
+    from tigrain.run import Fanout, RecordingObserver, set_setup_properties
     from tigrain.scene import load_scene, scene_to_flat, scene_to_toml
     from tigrain.simulation import Simulation
 
@@ -172,8 +172,8 @@ def test_scene_in_a_batch_records_what_it_records_alone(tmp_path_factory, tmp_pa
     sim.load_cycles(CYCLES)
     for s, (obs, rec) in enumerate(zip(observers, recorders)):
         obs.close()
-        for k, v in sim.states[s].equilibrium.items():
-            rec.set_property(f"bed.{k}", float(v))
+        st = sim.states[s]
+        set_setup_properties(rec, st.equilibrium, st.deposition, st.static)
         rec.close()
     first, second = load_run(tmp_path / "batch0.rrd"), load_run(tmp_path / "batch1.rrd")
     assert_same_data(alone, first)

@@ -660,19 +660,25 @@ def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,
         result.wall_time["total"] = total
         if recorder is not None:
             obs.close()
-            for k, v in result.bed.items():
-                recorder.set_property(f"bed.{k}", float(v))
-            for name, phase in (("deposition", result.deposition), ("static", result.static)):
-                if "time" in phase:  # simulated time to the criterion, and the damping's start
-                    recorder.set_property(f"setup.{name}_time_s", float(phase["time"]))
-                if phase.get("damped_from") is not None:
-                    recorder.set_property(f"setup.{name}_damped_from_s",
-                                          float(phase["damped_from"]))
+            set_setup_properties(recorder, result.bed, result.deposition, result.static)
             recorder.set_property("wall_time_s", total)
             recorder.close(reason="completed", ok=True, footer=False)
             checkpoint_path(out).unlink(missing_ok=True)  # before the file changes (add_footer)
             recorder.add_footer()
     return results
+
+
+def set_setup_properties(recorder, bed: dict, deposition: dict, static: dict) -> None:
+    """The set-up's summary properties of a recording: the bed's equilibrium state
+    (``bed.*``), each set-up phase's simulated time to its criterion and, if it was damped,
+    when the damping came on (``setup.*``; ``docs/recording.md``)."""
+    for k, v in bed.items():
+        recorder.set_property(f"bed.{k}", float(v))
+    for name, phase in (("deposition", deposition), ("static", static)):
+        if "time" in phase:
+            recorder.set_property(f"setup.{name}_time_s", float(phase["time"]))
+        if phase.get("damped_from") is not None:
+            recorder.set_property(f"setup.{name}_damped_from_s", float(phase["damped_from"]))
 
 
 def _reason(exc: BaseException) -> str:
