@@ -22,6 +22,7 @@ median peak acceleration and the wall time.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -42,10 +43,10 @@ def use_damping(sim: Simulation, damping: str) -> None:
     values)."""
     st = sim.states[0]
     alpha, _, after = damping.partition("@")
-    values = {**st.scene.protocol.__dict__, "settle_damping": float(alpha)}
+    values = {"settle_damping": float(alpha)}
     if after:
         values["damping_after"] = float(after)
-    st.scene = st.scene.replace(protocol=st.scene.protocol.__class__(**values))
+    st.scene = st.scene.replace(protocol=dataclasses.replace(st.scene.protocol, **values))
     sim.scenes[0] = st.scene
 
 
