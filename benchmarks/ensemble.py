@@ -19,7 +19,9 @@ names the variants by their overrides instead, e.g. ``--variant solver.dt=2e-6 -
 contact.c_n=500,contact.c_t=500,solver.dt=1e-6`` (run-time keys only: the variants are one
 batch of one compiled layout). ``--skip-seeds`` leaves seeds out of every variant's
 ensemble (a bed that cannot be set up at one of the steps stops the whole batch: the error
-names it); the output says which were left out.
+names it); the output says which were left out. With ``--set protocol.settle_damping=0.7``
+such a bed is damped instead of stopping the batch; the output names the seeds whose set-up
+was damped.
 
 ``--same-beds`` pairs the runs: each seed's bed is deposited and statically loaded once, at
 the first variant's settings, and every variant loads that same bed. The bed-to-bed
@@ -102,8 +104,9 @@ def run(scene: str, overrides: list[str], seeds: list[int], variants: list[list[
         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
     """Settlement per cycle (m), shape (len(variants), len(seeds), cycles), the sleeper's
     height over the first cycle, relative to its start (m, (variants, seeds, samples of a
-    cycle)), each run's median peak acceleration over its cycles (g, (variants, seeds)) and
-    the wall time. Scene ``j K + k`` of the batch is variant ``j`` of seed
+    cycle)), each run's median peak acceleration over its cycles (g, (variants, seeds)), the
+    wall time and the seeds whose set-up ``protocol.settle_damping`` damped (in any
+    variant). Scene ``j K + k`` of the batch is variant ``j`` of seed
     ``k``."""
     scenes = [load_scene(scene, [*overrides, f"seed={seed}", *variant,
                                  "record.openings=false"])
@@ -123,6 +126,8 @@ def run(scene: str, overrides: list[str], seeds: list[int], variants: list[list[
         del beds
     if same_beds != "loaded":
         sim.setup()  # deposited beds: settled again at once, then each variant's sleeper
+    damped = sorted({scenes[k].seed for k, st in enumerate(sim.states)
+                     if "damped_from" in st.deposition or "damped_from" in st.static})
     sim.load_cycles(cycles)
     wall = time.perf_counter() - t0
     h = np.array([log.cycles(s)["settlement"] for s in range(len(scenes))])
@@ -132,7 +137,8 @@ def run(scene: str, overrides: list[str], seeds: list[int], variants: list[list[
     y1 = np.array([log.channels(s)["sleeper_y"][:spc] - sim.states[s].y0
                    for s in range(len(scenes))])
     shape = (len(variants), len(seeds), -1)
-    return h.reshape(shape), y1.reshape(shape), a_peak.reshape(len(variants), -1), wall
+    return (h.reshape(shape), y1.reshape(shape), a_peak.reshape(len(variants), -1), wall,
+            damped)
 
 
 #: what the parts of a combined study must agree on
@@ -158,6 +164,8 @@ def combine(paths: list[Path]) -> tuple[dict, np.ndarray]:
                                                     for s in part["skipped_seeds"]}),
                  wall_s=[part["wall_s"] for part in parts], parts=[str(p) for p in paths])
     h = np.concatenate([1e-3 * np.array(part["h_mm"]) for part in parts], axis=1)
+    if all("damped_seeds" in part for part in parts):
+        study["damped_seeds"] = sorted(s for part in parts for s in part["damped_seeds"])
     if all("a_peak_g" in part for part in parts):
         study["a_peak_g"] = np.concatenate([part["a_peak_g"] for part in parts], axis=1).tolist()
     if all("y1_um" in part for part in parts):
@@ -218,6 +226,9 @@ def report(study: dict, h: np.ndarray, json_path: Path | None, plot: Path | None
     walls = study["wall_s"] if isinstance(study["wall_s"], list) else [study["wall_s"]]
     print(f"{len(seeds)} seeds{left_out} x {len(variants)} variants, {cycles} cycles"
           f"{pairing}: {' + '.join(f'{w:.0f}' for w in walls)} s wall")
+    if study.get("damped_seeds"):
+        print("set-ups damped by protocol.settle_damping: seeds "
+              + ", ".join(map(str, study["damped_seeds"])))
     print("| variant | final settlement, mean +- se (mm) | median (mm) | run-to-run spread / "
           "range | mean curve vs reference, RMS / range | B mean +- se (mm) | median B (mm) | "
           "B vs reference | median peak a (g) |")
@@ -351,12 +362,12 @@ def main(argv: list[str] | None = None) -> int:
             ap.error("a study needs two variants or more (the last is the reference)")
         seeds = [k for k in range(args.first_seed, args.first_seed + args.seeds)
                  if k not in args.skip_seeds]
-        h, y1, a_peak, wall = run(args.scene, args.overrides, seeds, variants, args.cycles,
-                          args.same_beds)
+        h, y1, a_peak, wall, damped = run(args.scene, args.overrides, seeds, variants,
+                                          args.cycles, args.same_beds)
         study = {"scene": args.scene, "overrides": args.overrides, "cycles": args.cycles,
                  "variants": variants, "same_beds": args.same_beds, "seeds": seeds,
                  "skipped_seeds": args.skip_seeds, "wall_s": wall, "y1": y1,
-                 "a_peak_g": a_peak.tolist()}
+                 "a_peak_g": a_peak.tolist(), "damped_seeds": damped}
     report(study, h, args.json, args.plot)
     return 0
 

@@ -119,7 +119,8 @@ def test_paired_ensemble_beds_are_the_plain_runs_to_the_bit():
 
     seeds = [1, 2]
     variants = [["solver.dt=2e-6"], ["solver.dt=1e-6"]]
-    h, y1, _, _ = ensemble.run(SCENE, [], seeds, variants, 3, "loaded")
+    h, y1, _, _, damped = ensemble.run(SCENE, [], seeds, variants, 3, "loaded")
+    assert damped == []
     scenes = [load_scene(SCENE, [f"seed={s}", "solver.dt=2e-6", "record.openings=false"])
               for s in seeds]
     log = SampleLog(len(scenes))
