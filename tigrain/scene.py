@@ -49,10 +49,6 @@ def fraction_open(v):
     return None if 0 < v <= 1 else "must be in (0, 1]"
 
 
-def fraction_below_one(v):
-    return None if 0 <= v < 1 else "must be in [0, 1)"
-
-
 def one_of(*options):
     def check(v):
         return None if v in options else f"must be one of {', '.join(map(repr, options))}"
@@ -62,6 +58,12 @@ def one_of(*options):
 def in_range(lo, hi):
     def check(v):
         return None if lo <= v <= hi else f"must be in [{lo}, {hi}]"
+    return check
+
+
+def in_half_open(lo, hi):
+    def check(v):
+        return None if lo <= v < hi else f"must be in [{lo}, {hi})"
     return check
 
 
@@ -90,8 +92,7 @@ class Container:
 @dataclass(frozen=True)
 class Contact:
     E: float = _f(46.9e9, doc="Young modulus, Pa", check=positive)
-    nu: float = _f(0.25, doc="Poisson ratio", check=lambda v: None if 0 <= v < 0.5
-                   else "must be in [0, 0.5)")
+    nu: float = _f(0.25, doc="Poisson ratio", check=in_half_open(0, 0.5))
     mu: float = _f(0.8, doc="grain-grain friction coefficient", check=non_negative)
     mu_wall: float = _f(0.8, doc="friction on floor, side wall and sleeper",
                         check=non_negative)
@@ -186,7 +187,7 @@ class Protocol:
                                         "not damped): 0 = off, e.g. 0.7 for beds whose set-up "
                                         "keeps oscillating (docs/model.md); whether it is > 0 is "
                                         "compile-time",
-                               check=fraction_below_one)
+                               check=in_half_open(0, 1))
     damping_after: float = _f(1.0, doc="simulated time into a set-up phase after which "
                                        "protocol.settle_damping comes on, s (a phase done "
                                        "earlier is not damped at all)", check=non_negative)
