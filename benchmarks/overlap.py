@@ -21,6 +21,9 @@ from tigrain import runtime
 from tigrain.geometry import overlap_polygon_polygon
 
 
+REACH2 = 2 * 5e-3 ** 2  # the two grains' squared circumradii (r = 5 mm): the screen's scale
+
+
 def grain(rng, r):
     th = np.linspace(0.0, 2.0 * np.pi, 7)[:6] + rng.uniform(-0.3, 0.3, 6)
     rr = r * rng.uniform(0.7, 1.0, 6)
@@ -74,10 +77,10 @@ def make_kernel(sites):
                         Qm[v, 1] = Q[b, v, 1]
                     c = ti.math.vec2(cq[b, 0], cq[b, 1])
                     if ti.static(sites == 1) or b % 2 == 0:
-                        a, n, o, g, seg, depth = overlap_polygon_polygon(Pm, Qm, c)
+                        a, n, o, g, seg, depth = overlap_polygon_polygon(Pm, Qm, c, REACH2)
                         acc += a + n[0] + o[0] + g[0] + seg + depth
                     else:
-                        a, n, o, g, seg, depth = overlap_polygon_polygon(Pm, Qm, c)
+                        a, n, o, g, seg, depth = overlap_polygon_polygon(Pm, Qm, c, REACH2)
                         acc += a + n[0] + o[0] + g[0] + seg + depth
             out[0] = acc
     return run

@@ -13,14 +13,15 @@ _cache = {}
 def polygon_polygon(P: np.ndarray, Q: np.ndarray, cq: np.ndarray,
                     screen: bool = True) -> np.ndarray:
     """Rows (area, nx, ny, ox, oy, segment, depth, gx, gy) for batches P (B,V,2), Q (B,W,2),
-    cq (B,2); (gx, gy) is the overlap centroid. ``screen=False`` clips every edge."""
+    cq (B,2); (gx, gy) is the overlap centroid. ``screen=False`` clips every edge. The
+    screen's scale is the two polygons' squared circumradii about their centroids."""
     B, V, _ = P.shape
     W = Q.shape[1]
     key = ("pp", V, W, screen)
     if key not in _cache:
         @ti.kernel
         def k(P: ti.types.ndarray(), Q: ti.types.ndarray(), cq: ti.types.ndarray(),
-              out: ti.types.ndarray()):
+              reach2: ti.types.ndarray(), out: ti.types.ndarray()):
             for b in range(P.shape[0]):
                 Pm = ti.Matrix.zero(float, V, 2)
                 Qm = ti.Matrix.zero(float, W, 2)
@@ -31,7 +32,7 @@ def polygon_polygon(P: np.ndarray, Q: np.ndarray, cq: np.ndarray,
                     Qm[w, 0] = Q[b, w, 0]
                     Qm[w, 1] = Q[b, w, 1]
                 a, n, o, g, seg, depth = overlap_polygon_polygon(
-                    Pm, Qm, ti.math.vec2(cq[b, 0], cq[b, 1]), screen)
+                    Pm, Qm, ti.math.vec2(cq[b, 0], cq[b, 1]), reach2[b], screen)
                 out[b, 0] = a
                 out[b, 1] = n[0]
                 out[b, 2] = n[1]
@@ -43,8 +44,10 @@ def polygon_polygon(P: np.ndarray, Q: np.ndarray, cq: np.ndarray,
                 out[b, 8] = g[1]
         _cache[key] = k
     out = np.zeros((B, 9))
+    reach2 = ((P ** 2).sum(axis=2).max(axis=1)
+              + ((Q - cq[:, None, :]) ** 2).sum(axis=2).max(axis=1))
     _cache[key](np.ascontiguousarray(P, float), np.ascontiguousarray(Q, float),
-                np.ascontiguousarray(cq, float), out)
+                np.ascontiguousarray(cq, float), np.ascontiguousarray(reach2, float), out)
     return out
 
 

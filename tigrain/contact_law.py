@@ -25,11 +25,13 @@ boundary), computed by the caller.
 
 import taichi as ti
 
+from .geometry import fmax
+
 
 @ti.func
 def normal_force(depth, v_n, k_n, gamma_n):
     """``max(0, k_n u_n - gamma_n v_n)``, N."""
-    return ti.max(0.0, k_n * depth - gamma_n * v_n)
+    return fmax(0.0, k_n * depth - gamma_n * v_n)
 
 
 @ti.func

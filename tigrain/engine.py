@@ -634,6 +634,7 @@ class Engine:
             halfplane = False  # against the wall region dot(normal, p) >= wall_c
             Q = ti.Matrix.zero(float, V, 2)
             cq = vec2(0.0)
+            reach2 = 0.0  # the squared circumradii of the pair, summed (the screen's scale)
             wall_c = 0.0
             sleeper = False
             if c < n_nbr:
@@ -643,10 +644,12 @@ class Engine:
                 if ti.static(not self.layout.pair_gaps) or (
                         move_i + self.grain_move[s, j] >= self.nbr_gap[s, i, c]):
                     cj = vec2(self.grain_q[s, j][0], self.grain_q[s, j][1])
-                    reach = r_i + self.grain_radius[s, j]
+                    r_j = self.grain_radius[s, j]
+                    reach = r_i + r_j
                     if (cj - ci).norm_sqr() < reach * reach:
                         Q = self.grain_polygon(s, j, ci)
                         cq = cj - ci
+                        reach2 = r_i * r_i + r_j * r_j
                         polygon = not separated_along(P, Q, cq)
                         if polygon:
                             m_j = self.grain_mass[s, j]
@@ -678,9 +681,12 @@ class Engine:
                                 sleeper = True
                                 if ti.static(W == V):
                                     Q, cq = self.sleeper_polygon(s, ci, W)
+                                    reach2 = r_i * r_i + (vec2(Q[0, 0], Q[0, 1])
+                                                          - cq).norm_sqr()
                                     polygon = True
             if polygon:
-                area, normal, mid, cen, seg, depth = overlap_polygon_polygon(P, Q, cq)
+                area, normal, mid, cen, seg, depth = overlap_polygon_polygon(P, Q, cq,
+                                                                             reach2)
                 point = self.force_point(mid, cen)
             elif halfplane:
                 area, mid, cen, seg, depth = overlap_polygon_halfplane(P, normal, wall_c)
@@ -688,7 +694,8 @@ class Engine:
             if ti.static(W != V):
                 if sleeper:
                     R, cr = self.sleeper_polygon(s, ci, W)
-                    area, normal, mid, cen, seg, depth = overlap_polygon_polygon(P, R, cr)
+                    area, normal, mid, cen, seg, depth = overlap_polygon_polygon(
+                        P, R, cr, r_i * r_i + (vec2(R[0, 0], R[0, 1]) - cr).norm_sqr())
                     point = self.force_point(mid, cen)
             if area > 0.0 and depth > 0.0:
                 if nk >= K:

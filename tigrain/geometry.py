@@ -54,27 +54,43 @@ def perp(a):
 
 
 @ti.func
-def clip_segment_polygon(a, b, Q: ti.template(), strict: ti.template()):
+def fmax(a, b):
+    """The larger of two floats, ``a`` on a tie: one ``maxsd``. Taichi's fast math leaves
+    out LLVM's no-NaN flag, so ``ti.max`` is a ``maxnum`` with its NaN handling (a compare
+    and a blend more, on the hot path of every contact). A NaN here has come from a NaN in
+    the state, which the blow-up check catches (``Engine.check_grain``)."""
+    return ti.select(b > a, b, a)
+
+
+@ti.func
+def fmin(a, b):
+    """The smaller of two floats, ``a`` on a tie (see :func:`fmax`)."""
+    return ti.select(b < a, b, a)
+
+
+@ti.func
+def clip_segment_polygon(a, b, Q: ti.template(), strict: ti.template(), S: ti.template(),
+                         row):
     """Parameter interval ``[t0, t1]`` of segment a->b inside convex CCW polygon Q.
 
-    Returns ``(t0, t1)``; the piece is empty unless ``t1 > t0``. A segment lying on one
-    of Q's edge lines counts as inside unless ``strict``: the second pass of an overlap
-    uses ``strict`` so that collinear pieces of the two outlines are summed once.
+    ``S[row, m]`` is a's side value on Q's edge line m (> 0 inside), which the overlap's
+    screen has already computed (:func:`_side_values`). Returns ``(t0, t1)``; the piece is
+    empty unless ``t1 > t0``. A segment lying on one of Q's edge lines counts as inside
+    unless ``strict``: the second pass of an overlap uses ``strict`` so that collinear
+    pieces of the two outlines are summed once.
     """
     d = b - a
     t0 = 0.0
     t1 = 1.0
     nq = ti.static(Q.n)
     for m in ti.static(range(nq)):
-        q0 = vec2(Q[m, 0], Q[m, 1])
-        q1 = vec2(Q[(m + 1) % nq, 0], Q[(m + 1) % nq, 1])
-        e = q1 - q0
-        f0 = cross2(e, a - q0)  # >= 0 inside the half-plane of edge m
+        e = vec2(Q[(m + 1) % nq, 0] - Q[m, 0], Q[(m + 1) % nq, 1] - Q[m, 1])
+        f0 = S[row, m]  # cross2(e, a - q_m): >= 0 inside the half-plane of edge m
         df = cross2(e, d)
         if df > 0.0:
-            t0 = ti.max(t0, -f0 / df)
+            t0 = fmax(t0, -f0 / df)
         elif df < 0.0:
-            t1 = ti.min(t1, -f0 / df)
+            t1 = fmin(t1, -f0 / df)
         elif f0 < 0.0 or (ti.static(strict) and f0 <= 0.0):
             t1 = -1.0  # parallel and outside (or on the line, strict): empty
     return t0, t1
@@ -87,9 +103,9 @@ def separated_along(P: ti.template(), Q: ti.template(), axis):
     p_max = -1e30
     q_min = 1e30
     for k in ti.static(range(P.n)):
-        p_max = ti.max(p_max, P[k, 0] * axis[0] + P[k, 1] * axis[1])
+        p_max = fmax(p_max, P[k, 0] * axis[0] + P[k, 1] * axis[1])
     for k in ti.static(range(Q.n)):
-        q_min = ti.min(q_min, Q[k, 0] * axis[0] + Q[k, 1] * axis[1])
+        q_min = fmin(q_min, Q[k, 0] * axis[0] + Q[k, 1] * axis[1])
     return p_max < q_min
 
 
@@ -110,8 +126,8 @@ def edge_separation(P: ti.template(), Q: ti.template()):
         if length > 0.0:
             inside = -1e30  # the largest side value of Q's vertices (> 0: inside)
             for k in range(Q.n):
-                inside = ti.max(inside, cross2(e, vec2(Q[k, 0], Q[k, 1]) - p0))
-            best = ti.max(best, -inside / length)
+                inside = fmax(inside, cross2(e, vec2(Q[k, 0], Q[k, 1]) - p0))
+            best = fmax(best, -inside / length)
     return best
 
 
@@ -124,9 +140,9 @@ def clip_segment_halfplane(a, b, wall_n, wall_c):
     t0 = 0.0
     t1 = 1.0
     if df > 0.0:
-        t0 = ti.max(t0, -f0 / df)
+        t0 = fmax(t0, -f0 / df)
     elif df < 0.0:
-        t1 = ti.min(t1, -f0 / df)
+        t1 = fmin(t1, -f0 / df)
     elif f0 < 0.0:
         t1 = -1.0
     return t0, t1
@@ -176,31 +192,47 @@ def _crossings(P: ti.template(), T0: ti.template(), T1: ti.template()):
 
 
 @ti.func
-def _edges_outside(P: ti.template(), Q: ti.template(), tol):
-    """Which edges of P lie wholly outside Q, judged on Q's edge lines, and whether one
-    of those lines separates all of P from Q.
-
-    The side value of P's vertex k on Q's edge m, ``cross2(q1 - q0, p_k - q0)``, is the
-    clipping's own ``f0``. An edge of P whose two ends are both beyond one edge line by
-    more than ``tol`` (a margin far above the rounding of the products) is clipped away
-    entirely, whatever the rounding: skipping its clip changes no result. Returns
-    ``(outside, separated)``: an i32 vector over P's edges (1: skip) and a bool.
-    """
+def _side_values(P: ti.template(), Q: ti.template()):
+    """``S[k, m] = cross2(q_{m+1} - q_m, p_k - q_m)``: the side value of P's vertex k on
+    Q's edge line m (> 0 inside), as a (P.n, Q.n) matrix. They are the clipping's ``f0``
+    of each of P's edges against Q (:func:`clip_segment_polygon`) and the screen's
+    (:func:`_edges_outside`): computed once for both."""
     npv = ti.static(P.n)
     nqv = ti.static(Q.n)
-    outside = ti.Vector([0] * npv, dt=ti.i32)
-    separated = False
+    S = ti.Matrix.zero(float, npv, nqv)
     for m in ti.static(range(nqv)):
         q0 = vec2(Q[m, 0], Q[m, 1])
         e = vec2(Q[(m + 1) % nqv, 0], Q[(m + 1) % nqv, 1]) - q0
-        beyond = ti.Vector([0] * npv, dt=ti.i32)
         for k in ti.static(range(npv)):
-            beyond[k] = ti.select(cross2(e, vec2(P[k, 0], P[k, 1]) - q0) < -tol, 1, 0)
-        every = 1
+            S[k, m] = cross2(e, vec2(P[k, 0], P[k, 1]) - q0)
+    return S
+
+
+@ti.func
+def _edges_outside(S: ti.template(), tol):
+    """Which edges of P lie wholly outside Q, judged on Q's edge lines, and whether one
+    of those lines separates all of P from Q, from the side values ``S`` of P's vertices
+    on Q's edge lines (:func:`_side_values`).
+
+    An edge of P whose two ends are both beyond one edge line by more than ``tol`` (a
+    margin far above the rounding of the products) is clipped away entirely, whatever the
+    rounding: skipping its clip changes no result. Returns ``(outside, separated)``: a
+    bit mask over P's edges (bit k set: skip edge k) and a bool. (Bit masks, not i32
+    vectors: LLVM 15's x86 back end fails on the vector form when Q has three vertices
+    and P more.)
+    """
+    npv = ti.static(S.n)
+    nqv = ti.static(S.m)
+    full = ti.static((1 << npv) - 1)
+    outside = 0
+    separated = False
+    for m in ti.static(range(nqv)):
+        beyond = 0  # bit k: vertex k beyond line m
         for k in ti.static(range(npv)):
-            outside[k] |= beyond[k] & beyond[(k + 1) % npv]
-            every &= beyond[k]
-        separated = separated or every == 1
+            beyond |= ti.select(S[k, m] < -tol, 1 << k, 0)
+        # edge k runs from vertex k to vertex k + 1: both ends beyond the line
+        outside |= beyond & ((beyond >> 1) | ((beyond & 1) << (npv - 1)))
+        separated = separated or beyond == full
     return outside, separated
 
 
@@ -225,11 +257,12 @@ def _shoelace(pa, pb, o, found, area2, csum):
 
 
 @ti.func
-def overlap_polygon_polygon(P: ti.template(), Q: ti.template(), cq,
+def overlap_polygon_polygon(P: ti.template(), Q: ti.template(), cq, reach2,
                             screen: ti.template() = True):
     """Overlap of convex polygons P and Q (both CCW, coordinates relative to P's centroid).
 
-    ``cq`` is Q's centroid (relative). Returns ``(area, normal, point, centroid, segment,
+    ``cq`` is Q's centroid (relative); ``reach2`` the sum of the two polygons' squared
+    circumradii about their centroids (the scale of the screen's margin). Returns ``(area, normal, point, centroid, segment,
     depth)``: overlap area (m2); unit normal from P towards Q; reference point ``o``, the
     middle of the contact segment (relative); the overlap polygon's centroid (relative);
     length of the contact segment (m, 0 for the containment fallback); mean penetration
@@ -248,27 +281,23 @@ def overlap_polygon_polygon(P: ti.template(), Q: ti.template(), cq,
     # it; its clip is skipped (the margin: 1e-9 of the polygons' squared circumradii,
     # about their centroids). A line that has all of the other polygon beyond it
     # separates the two: no overlap, nothing clipped.
-    rp2 = 0.0
-    for k in ti.static(range(npv)):
-        rp2 = ti.max(rp2, P[k, 0] * P[k, 0] + P[k, 1] * P[k, 1])
-    rq2 = 0.0
-    for m in ti.static(range(nqv)):
-        rq2 = ti.max(rq2, (Q[m, 0] - cq[0]) ** 2 + (Q[m, 1] - cq[1]) ** 2)
-    tol = 1e-9 * (rp2 + rq2)
-    skip_p = ti.Vector([0] * npv, dt=ti.i32)
-    skip_q = ti.Vector([0] * nqv, dt=ti.i32)
+    tol = 1e-9 * reach2
+    skip_p = 0  # bit masks of the edges whose clips are skipped
+    skip_q = 0
     sep_p = False
     sep_q = False
+    S_pq = _side_values(P, Q)  # P's vertices on Q's edge lines
+    S_qp = _side_values(Q, P)
     if ti.static(screen):  # off: every edge clipped (tests: the screen changes nothing)
-        skip_p, sep_p = _edges_outside(P, Q, tol)
-        skip_q, sep_q = _edges_outside(Q, P, tol)
+        skip_p, sep_p = _edges_outside(S_pq, tol)
+        skip_q, sep_q = _edges_outside(S_qp, tol)
     if not (sep_p or sep_q):
         for k in range(npv):
             a = vec2(P[k, 0], P[k, 1])
             b = vec2(P[(k + 1) % npv, 0], P[(k + 1) % npv, 1])
             T1[k] = -1.0
-            if skip_p[k] == 0:
-                t0, t1 = clip_segment_polygon(a, b, Q, False)
+            if (skip_p >> k) & 1 == 0:
+                t0, t1 = clip_segment_polygon(a, b, Q, False, S_pq, k)
                 T0[k] = t0
                 T1[k] = t1
                 if t1 > t0:
@@ -277,8 +306,8 @@ def overlap_polygon_polygon(P: ti.template(), Q: ti.template(), cq,
         for m in range(nqv):
             a = vec2(Q[m, 0], Q[m, 1])
             b = vec2(Q[(m + 1) % nqv, 0], Q[(m + 1) % nqv, 1])
-            if skip_q[m] == 0:
-                t0, t1 = clip_segment_polygon(a, b, P, True)
+            if (skip_q >> m) & 1 == 0:
+                t0, t1 = clip_segment_polygon(a, b, P, True, S_qp, m)
                 if t1 > t0:
                     o, found, area2, csum = _shoelace(a + t0 * (b - a), a + t1 * (b - a),
                                                       o, found, area2, csum)
