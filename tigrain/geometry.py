@@ -223,6 +223,7 @@ def _edges_outside(S: ti.template(), tol):
     """
     npv = ti.static(S.n)
     nqv = ti.static(S.m)
+    ti.static_assert(npv <= 30, "the screen's bit masks hold up to 30 vertices")
     full = ti.static((1 << npv) - 1)
     outside = 0
     separated = False
