@@ -41,16 +41,42 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
     # (`field[s][1]`) after a whole-vector store in the same serial loop read stale
     # values; the engine now loads whole vectors (Engine.sleeper_q_y and friends) and
     # tests/test_batch.py checks split invariance.
-    # Taichi's fast math (on by default) lets LLVM contract multiply-adds and assume no
-    # NaN; TIGRAIN_TI_FAST_MATH=0 turns it off for experiments (docs/performance.md).
+    # Taichi's fast math (on by default) gives LLVM the reassoc, ninf and nsz flags (seen
+    # in the optimised IR; not nnan, so ti.max keeps its NaN handling: geometry.fmax, and
+    # the step's machine code holds no fused multiply-add); TIGRAIN_TI_FAST_MATH=0 turns
+    # it off for experiments (docs/performance.md).
     kwargs = dict(arch=archs[arch], default_fp=ti.f64 if precision == "f64" else ti.f32,
                   default_ip=ti.i32, debug=debug, log_level=ti.WARN,
                   advanced_optimization=os.environ.get("TIGRAIN_TI_ADVANCED_OPT") == "1",
                   fast_math=os.environ.get("TIGRAIN_TI_FAST_MATH", "1") != "0")
     if threads:
         kwargs["cpu_max_num_threads"] = int(threads)
+    if not debug and os.environ.get("TIGRAIN_TI_SOURCE_EXCERPTS") != "1":
+        _short_positions()
     ti.init(**kwargs)
     _state["key"] = key
+
+
+def _short_positions() -> None:
+    """Taichi's front end formats, for every statement of every kernel it compiles, the
+    source line with a caret under it (``ASTTransformerContext.get_pos_info``; the debug
+    info of the statement, used in error messages): about 2 s of CPU a process for the
+    engine, before the offline cache is consulted (docs/performance.md). Here it keeps the
+    file, line and function and leaves the excerpt out. Debug runs and
+    TIGRAIN_TI_SOURCE_EXCERPTS=1 keep Taichi's own; other Taichi versions are left alone."""
+    try:
+        from taichi.lang.ast.ast_transformer_utils import ASTTransformerContext
+    except ImportError:  # pragma: no cover - another Taichi layout
+        return
+    if getattr(ASTTransformerContext.get_pos_info, "_tigrain", False) or ti.__version__ != (1, 7, 4):
+        return
+
+    def get_pos_info(self, node):
+        return (f'File "{self.file}", line {node.lineno + self.lineno_offset}, '
+                f"in {self.func.func.__name__}:\n")
+
+    get_pos_info._tigrain = True
+    ASTTransformerContext.get_pos_info = get_pos_info
 
 
 def initialised() -> bool:
