@@ -263,11 +263,12 @@ def overlap_polygon_polygon(P: ti.template(), Q: ti.template(), cq, reach2,
     """Overlap of convex polygons P and Q (both CCW, coordinates relative to P's centroid).
 
     ``cq`` is Q's centroid (relative); ``reach2`` the sum of the two polygons' squared
-    circumradii about their centroids (the scale of the screen's margin). Returns ``(area, normal, point, centroid, segment,
-    depth)``: overlap area (m2); unit normal from P towards Q; reference point ``o``, the
-    middle of the contact segment (relative); the overlap polygon's centroid (relative);
-    length of the contact segment (m, 0 for the containment fallback); mean penetration
-    depth ``u_n = area / segment`` (m). ``area <= 0`` means no contact.
+    circumradii about their centroids (the scale of the screen's margin). Returns
+    ``(area, normal, point, centroid, segment, depth)``: overlap area (m2); unit normal
+    from P towards Q; reference point ``o``, the middle of the contact segment
+    (relative); the overlap polygon's centroid (relative); length of the contact segment
+    (m, 0 for the containment fallback); mean penetration depth ``u_n = area / segment``
+    (m). ``area <= 0`` means no contact.
     """
     npv = ti.static(P.n)
     nqv = ti.static(Q.n)

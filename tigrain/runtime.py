@@ -68,7 +68,8 @@ def _short_positions() -> None:
         from taichi.lang.ast.ast_transformer_utils import ASTTransformerContext
     except ImportError:  # pragma: no cover - another Taichi layout
         return
-    if getattr(ASTTransformerContext.get_pos_info, "_tigrain", False) or ti.__version__ != (1, 7, 4):
+    if (getattr(ASTTransformerContext.get_pos_info, "_tigrain", False)
+            or ti.__version__ != (1, 7, 4)):
         return
 
     def get_pos_info(self, node):
