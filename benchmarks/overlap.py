@@ -7,18 +7,23 @@ three overlap by 1 um, one in three are 0.1 mm apart (neighbours that do not tou
 serial loop over the pairs, repeated; ``sites`` is how many copies of the inlined overlap
 the loop body holds (1: one call; 2: the same call on alternating branches, as an engine
 with a grain and a sleeper call site would have). Prints ns a pair, median of 5 timings
-(min beside it).
+(min beside it). Imports ``tigrain`` from the checkout it lies in (so that two checkouts
+can be compared with one installed environment).
 """
 
 import argparse
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import taichi as ti
 
-from tigrain import runtime
-from tigrain.geometry import overlap_polygon_polygon
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's tigrain
+
+from tigrain import runtime  # noqa: E402
+from tigrain.geometry import overlap_polygon_polygon  # noqa: E402
 
 
 REACH2 = 2 * 5e-3 ** 2  # the two grains' squared circumradii (r = 5 mm): the screen's scale

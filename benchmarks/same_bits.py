@@ -8,18 +8,30 @@ the checkout before and after the change, from the same settled checkpoint, and 
 CHECKPOINT is a settled bed of ``assets/scenes/partial.toml`` (``tigrain bench`` caches one
 in ``$TIGRAIN_CACHE``, default ``~/.cache/tigrain/settled-partial-*.npz``). Two runs are
 stored: the bed under a 30 Hz, 1 kN load for 20,000 steps of 1e-6 s with openings (the
-full contact law), and 60 grains deposited by the Gear scheme with energy bookkeeping for
-20,000 steps. ``--compare`` prints, for each array, whether the two files hold the same
-bits, and exits 1 if any differs.
+full contact law), 60 grains deposited by the Gear scheme with energy bookkeeping for
+20,000 steps, and the tests' 60-grain bed (``tests/conftest.py``'s ``BED``: no sleeper, no
+openings, velocity Verlet at the default step) deposited for 40,000 steps. A layout
+compiles to its own machine code, and under Taichi's fast math (which lets LLVM reassociate
+sums) a change can keep one layout's bits and not another's: the sleeper-less bed is here
+because it once differed where the other two did not. ``--compare`` prints, for each
+array, whether the two files hold the same bits, and exits 1 if any differs.
+
+The script imports ``tigrain`` from the checkout it lies in, not from wherever the
+environment has it installed (an editable install points at one checkout: run from
+another, the script would time that one against itself).
 """
 
 import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 
 def record(out: str, checkpoint: str) -> None:
+    import tigrain
     from tigrain.engine import Engine
     from tigrain.scene import load_scene
     from tigrain.simulation import Simulation
@@ -42,8 +54,13 @@ def record(out: str, checkpoint: str) -> None:
         gear.step(5000)
     res["gear_q"] = gear.engine.grain_q.to_numpy()
     res["gear_energy"] = gear.engine.energy_acc.to_numpy()
+    bed = Simulation(load_scene(None, ["grains.count=60", "sleeper.enabled=false",
+                                       "record.openings=false", "seed=5"]))
+    for _ in range(8):
+        bed.step(5000)
+    res["bed_q"] = bed.engine.grain_q.to_numpy()
     np.savez(out, **res)
-    print(f"wrote {out}: {', '.join(res)}")
+    print(f"wrote {out} (tigrain from {Path(tigrain.__file__).parent}): {', '.join(res)}")
 
 
 def compare(a_path: str, b_path: str) -> int:
