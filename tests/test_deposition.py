@@ -50,19 +50,22 @@ def boundary_lift(snap, n):
 
 
 def test_boundaries_carry_the_weight_of_the_bed(bed):
-    """Newton's second law for the whole bed over a short window T after deposition:
-    the boundaries' vertical impulse minus the weight's equals the change of momentum
+    """Newton's second law for the whole bed over a window T after deposition: the
+    boundaries' vertical impulse minus the weight's equals the change of momentum
     (grain-grain forces cancel in pairs). The residual vibration (v_rms up to the
     criterion, at contact frequencies) makes the instantaneous balance off by up to a
     percent, so the impulse is summed step by step; the bed is essentially at rest, so
-    the time-averaged lift is the weight."""
+    the time-averaged lift is the weight. T = 5 ms: over 1 ms the average still follows
+    the bed's residual oscillation (two depositions of this bed that differ by rounding
+    alone gave +2.5 % and -0.6 % over 1 ms, +0.44 % and +0.22 % over 5 ms, +0.20 % and
+    +0.12 % over 10 ms)."""
     sim, snap, _ = bed
     n = sim.scenes[0].grains.count
     m = sim.states[0].grains["mass"]
     weight = m.sum() * G
     dt = sim.scenes[0].solver.dt
     p0 = (m * sim.snapshot(0).vel[:, 1]).sum()
-    impulse, steps = 0.0, 500
+    impulse, steps = 0.0, 2500
     for _ in range(steps):
         sim.step(1, dt)
         now = sim.snapshot(0)

@@ -612,12 +612,45 @@ class Engine:
         e_fric = 0.0
         f_own = vec3(0.0)  # grain schedule: the force of i's own contacts on it
         mu = self.param[s, Engine.P_MU]
-        # ---- candidate pairs: 0..nbr_count-1 neighbours, then the 4 boundaries ----------
+        # ---- candidates: 0..nbr_count-1 neighbours, then the 4 boundaries -----------------
+        # A short first pass lists the candidates that the cheap tests let through, in
+        # order: a pair apart at the build by more than its grains have moved since
+        # (pair_gap), or whose circumcircles do not meet; a boundary out of reach. The
+        # contact loop below, a large body, then runs for those alone (about 1.5 a grain of
+        # a settled bed, against 7-8 listed pairs and 4 boundaries).
         n_nbr = self.nbr_count[s, i]
         move_i = self.grain_move[s, i]
         V = ti.static(self.layout.n_vertices)
         W = ti.static(max(V, 4))  # the sleeper as a W-gon: one polygon call site if W == V
-        for c in range(n_nbr + 4):
+        NC = ti.static(self.layout.neighbours_per_grain + 4)
+        cand = ti.Vector([0] * NC, dt=ti.i32)  # candidate c: neighbour c, or n_nbr + boundary
+        n_cand = 0
+        for c in range(n_nbr):
+            j = self.nbr[s, i, c]
+            if ti.static(not self.layout.pair_gaps) or (
+                    move_i + self.grain_move[s, j] >= self.nbr_gap[s, i, c]):
+                cj = vec2(self.grain_q[s, j][0], self.grain_q[s, j][1])
+                reach = r_i + self.grain_radius[s, j]
+                if (cj - ci).norm_sqr() < reach * reach:
+                    cand[n_cand] = c
+                    n_cand += 1
+        if ci[1] - r_i < 0.0:
+            cand[n_cand] = n_nbr + FLOOR
+            n_cand += 1
+        if ci[0] + r_i > self.param[s, Engine.P_WIDTH]:
+            cand[n_cand] = n_nbr + WALL
+            n_cand += 1
+        if ci[0] - r_i < 0.0:
+            cand[n_cand] = n_nbr + SYMMETRY
+            n_cand += 1
+        if ti.static(self.layout.sleeper):
+            if self.param[s, Engine.P_SLEEPER_ON] > 0.0:
+                if ci[1] + r_i > self.sleeper_q_y(s) and ci[0] - r_i < self.param[
+                        s, Engine.P_SLEEPER_XR]:
+                    cand[n_cand] = n_nbr + SLEEPER
+                    n_cand += 1
+        for t in range(n_cand):
+            c = cand[t]
             # Each geometry function has one call site in this loop (an inlined overlap
             # is a lot of code, and the step ran faster with less of it:
             # docs/performance.md): the candidate picks the polygon or the wall, the
@@ -638,52 +671,40 @@ class Engine:
             wall_c = 0.0
             sleeper = False
             if c < n_nbr:
+                # the circumcircles meet (first pass); then the line of centroids
                 j = self.nbr[s, i, c]
-                # a pair apart at the build by more than its grains have moved since is
-                # skipped (pair_gap); then the circumcircles, then the line of centroids
-                if ti.static(not self.layout.pair_gaps) or (
-                        move_i + self.grain_move[s, j] >= self.nbr_gap[s, i, c]):
-                    cj = vec2(self.grain_q[s, j][0], self.grain_q[s, j][1])
-                    r_j = self.grain_radius[s, j]
-                    reach = r_i + r_j
-                    if (cj - ci).norm_sqr() < reach * reach:
-                        Q = self.grain_polygon(s, j, ci)
-                        cq = cj - ci
-                        reach2 = r_i * r_i + r_j * r_j
-                        polygon = not separated_along(P, Q, cq)
-                        if polygon:
-                            m_j = self.grain_mass[s, j]
-                            m_red = m_i * m_j / (m_i + m_j)
+                cj = vec2(self.grain_q[s, j][0], self.grain_q[s, j][1])
+                r_j = self.grain_radius[s, j]
+                Q = self.grain_polygon(s, j, ci)
+                cq = cj - ci
+                reach2 = r_i * r_i + r_j * r_j
+                polygon = not separated_along(P, Q, cq)
+                if polygon:
+                    m_j = self.grain_mass[s, j]
+                    m_red = m_i * m_j / (m_i + m_j)
             else:
                 b = c - n_nbr
                 j = N + b
                 mu_c = self.param[s, Engine.P_MU_WALL]
                 if b == FLOOR:
-                    halfplane = ci[1] - r_i < 0.0
+                    halfplane = True
                     normal = vec2(0.0, -1.0)
                     wall_c = ci[1]  # region -y >= y_c  <=>  world y <= 0
                 elif b == WALL:
-                    w = self.param[s, Engine.P_WIDTH]
-                    halfplane = ci[0] + r_i > w
+                    halfplane = True
                     normal = vec2(1.0, 0.0)
-                    wall_c = w - ci[0]
+                    wall_c = self.param[s, Engine.P_WIDTH] - ci[0]
                 elif b == SYMMETRY:
                     mu_c = 0.0
-                    halfplane = ci[0] - r_i < 0.0
+                    halfplane = True
                     normal = vec2(-1.0, 0.0)
                     wall_c = ci[0]
                 else:
-                    if ti.static(self.layout.sleeper):
-                        if self.param[s, Engine.P_SLEEPER_ON] > 0.0:
-                            ys = self.sleeper_q_y(s)
-                            if ci[1] + r_i > ys and ci[0] - r_i < self.param[
-                                    s, Engine.P_SLEEPER_XR]:
-                                sleeper = True
-                                if ti.static(W == V):
-                                    Q, cq = self.sleeper_polygon(s, ci, W)
-                                    reach2 = r_i * r_i + (vec2(Q[0, 0], Q[0, 1])
-                                                          - cq).norm_sqr()
-                                    polygon = True
+                    sleeper = True
+                    if ti.static(W == V):
+                        Q, cq = self.sleeper_polygon(s, ci, W)
+                        reach2 = r_i * r_i + (vec2(Q[0, 0], Q[0, 1]) - cq).norm_sqr()
+                        polygon = True
             if polygon:
                 area, normal, mid, cen, seg, depth = overlap_polygon_polygon(P, Q, cq,
                                                                              reach2)
