@@ -13,8 +13,11 @@ full contact law), 60 grains deposited by the Gear scheme with energy bookkeepin
 openings, velocity Verlet at the default step) deposited for 40,000 steps. A layout
 compiles to its own machine code, and under Taichi's fast math (which lets LLVM reassociate
 sums) a change can keep one layout's bits and not another's: the sleeper-less bed is here
-because it once differed where the other two did not. ``--compare`` prints, for each
-array, whether the two files hold the same bits, and exits 1 if any differs.
+because it once differed where the other two did not. With ``TIGRAIN_TI_FAST_MATH=0`` on
+both sides the check tells whether a change is exact (the same arithmetic); without it,
+whether the default build keeps its bits (``docs/performance.md``, "Same bits, and fast
+math"). ``--compare`` prints, for each array, whether the two files hold the same bits,
+and exits 1 if any differs.
 
 The script imports ``tigrain`` from the checkout it lies in, not from wherever the
 environment has it installed (an editable install points at one checkout: run from
