@@ -21,7 +21,7 @@ and exits 1 if any differs.
 
 The script imports ``tigrain`` from the checkout it lies in, not from wherever the
 environment has it installed (an editable install points at one checkout: run from
-another, the script would time that one against itself).
+another, the script would compare that one with itself).
 """
 
 import argparse
@@ -30,11 +30,14 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # this checkout's tigrain
+sys.path.insert(0, str(ROOT / "tests"))  # its tests' scenes (conftest.bed_scene)
 
 
 def record(out: str, checkpoint: str) -> None:
     import tigrain
+    from conftest import bed_scene
     from tigrain.engine import Engine
     from tigrain.scene import load_scene
     from tigrain.simulation import Simulation
@@ -57,8 +60,7 @@ def record(out: str, checkpoint: str) -> None:
         gear.step(5000)
     res["gear_q"] = gear.engine.grain_q.to_numpy()
     res["gear_energy"] = gear.engine.energy_acc.to_numpy()
-    bed = Simulation(load_scene(None, ["grains.count=60", "sleeper.enabled=false",
-                                       "record.openings=false", "seed=5"]))
+    bed = Simulation(bed_scene("seed=5"))
     for _ in range(8):
         bed.step(5000)
     res["bed_q"] = bed.engine.grain_q.to_numpy()
