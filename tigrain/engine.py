@@ -617,7 +617,7 @@ class Engine:
         # order: a pair apart at the build by more than its grains have moved since
         # (pair_gap), or whose circumcircles do not meet; a boundary out of reach. The
         # contact loop below, a large body, then runs for those alone (about 1.6 a grain of
-        # a settled bed, against 7-8 listed pairs and 4 boundaries).
+        # a settled bed, against 3.7 listed pairs and 4 boundaries).
         n_nbr = self.nbr_count[s, i]
         move_i = self.grain_move[s, i]
         V = ti.static(self.layout.n_vertices)
