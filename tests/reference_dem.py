@@ -12,7 +12,8 @@ the engine is the model:
 * grains are rigid convex polygons (body-frame vertices about the centroid), state
   ``q = (x, y, angle)``; the sleeper is a rectangle moving vertically, loaded by ``F0``
   (or ``F0 + dF sin(w t)``) and gravity; floor ``y = 0``, side wall ``x = W``,
-  symmetry plane ``x = 0`` with ``mu = 0``;
+  symmetry plane ``x = 0`` with ``mu = 0`` (and without the tangential dashpot unless
+  ``symmetry_dashpot``);
 * a contact's normal is perpendicular to the segment joining the two crossing points,
   from the owner (the lower grain id; the grain against a boundary) towards the other
   body; ``u_n`` = overlap area / segment length; the force acts at the overlap
@@ -140,6 +141,7 @@ class ReferenceDEM:
     force_point: str = "centroid"
     integrator: str = "verlet"
     gear_values: int = 5
+    symmetry_dashpot: bool = True  # False: no tangential force on the symmetry plane
     sleeper: dict | None = None  # x0, x1, height, mass, F0, dF, omega, cyclic
     time: float = 0.0
     contacts: dict = field(default_factory=dict)
@@ -255,6 +257,8 @@ class ReferenceDEM:
             mu = self.mu if grain else (0.0 if j == N + SYMMETRY else self.mu_wall)
             gam_n = self.alpha_n * math.sqrt(m_red * self.k_n)
             gam_t = self.alpha_t * math.sqrt(m_red * self.k_t)
+            if j == N + SYMMETRY and not self.symmetry_dashpot:
+                gam_t = 0.0
             t = perp(n)
             v_rel = self.velocity_at(j, p) - self.velocity_at(i, p)
             v_n, v_t = v_rel @ n, v_rel @ t

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from conftest import rectangle, two_grain_scene
-from tigrain.engine import FLOOR
+from tigrain.engine import FLOOR, SYMMETRY
 from tigrain.scene import G
 from tigrain.shapes import centred, ellipse_hexagon
 from tigrain.simulation import Simulation
@@ -422,3 +422,65 @@ def test_paper_sliding_law_reaches_the_dashpot_terminal_speed():
         fitted = np.polyfit(smp["t"], smp["x"][:, i], 1)[0]  # steady: x linear in t
         assert fitted == pytest.approx(v_inf, rel=1e-3)
         assert smp["vx"][-1, i] < 0.05 * acc * smp["t"][-1]
+
+
+# -- the symmetry plane ---------------------------------------------------------------
+
+def slide_along_symmetry_plane(*overrides):
+    """A block pressed onto the symmetry plane (x = 0) by a horizontal gravity while a
+    vertical one pulls it down along the plane, from rest, 10 ms; a second block on the
+    floor beside it under the same gravity. Returns (scene, masses, snapshot, g_x, g_y,
+    y0, t)."""
+    sc = two_grain_scene("contact.alpha_t=0.1", "contact.mu=0.5", "contact.mu_wall=1.2",
+                         *overrides)
+    # narrow against the plane (the shear's moment, 1 mm x F_t, stays well within what
+    # the normal force can balance over the 8 mm face: the block does not tip), flat on
+    # the floor
+    sim = Simulation(sc, shapes=[np.stack([rectangle(2e-3, 8e-3), rectangle(8e-3, 4e-3)])])
+    g_x, g_y = -0.5 * G, -0.5 * G
+    sim.set_gravity(0, g_x, g_y)
+    y0 = 0.05
+    sim.set_state(0, pos=np.array([[1e-3, y0], [X1, 2e-3]]))
+    n, dt = 5000, 2e-6
+    for _ in range(4):
+        sim.step(n // 4, dt)
+    m, _ = masses(sim)
+    return sc, m, sim.snapshot(0), g_x, g_y, y0, n * dt
+
+
+def on_symmetry_plane(snap):
+    k = np.flatnonzero(snap.contact_pairs[:, 1] == N + SYMMETRY)
+    assert len(k) == 1 and snap.contact_pairs[k[0], 0] == 0
+    return int(k[0])
+
+
+def test_symmetry_plane_without_its_dashpot_carries_no_tangential_force():
+    """With ``contact.symmetry_dashpot = false`` the block slides down the plane in free
+    fall, y = y0 + g_y t^2 / 2, under the paper's sliding law with alpha_t > 0: the
+    plane carries no tangential force at all. The block on the floor carries the same
+    horizontal push with friction instead (mu_wall 1.2 > 0.5 / 0.5): it stays put, where
+    sliding freely it would have gone 0.25 mm."""
+    sc, m, snap, g_x, g_y, y0, t = slide_along_symmetry_plane(
+        "contact.symmetry_dashpot=false")
+    k = on_symmetry_plane(snap)
+    assert snap.contact_ft[k] == 0.0
+    assert snap.contact_fn[k] == pytest.approx(-m[0] * g_x, rel=1e-3)
+    assert snap.pos[0, 1] == pytest.approx(y0 + 0.5 * g_y * t * t, rel=0, abs=1e-12)
+    assert snap.vel[0, 1] == pytest.approx(g_y * t, rel=1e-12)
+    assert abs(snap.pos[1, 0] - X1) < 1e-6
+
+
+def test_symmetry_plane_keeps_the_law_s_dashpot_by_default():
+    """The default reads the plane as the contact law with mu = 0: under the paper's
+    sliding law its dashpot stays, F_t = -gamma_t v_t with gamma_t = alpha_t sqrt(m k_t),
+    so the block reaches the terminal speed m g_y / gamma_t (time constant m / gamma_t,
+    a fraction of a millisecond) instead of falling freely."""
+    sc, m, snap, g_x, g_y, y0, t = slide_along_symmetry_plane()
+    assert sc.contact.symmetry_dashpot
+    k = on_symmetry_plane(snap)
+    gamma_t = sc.contact.alpha_t * math.sqrt(m[0] * sc.k_t)
+    assert t > 20 * m[0] / gamma_t
+    v_inf = m[0] * g_y / gamma_t
+    assert snap.vel[0, 1] == pytest.approx(v_inf, rel=1e-3)
+    assert abs(snap.contact_ft[k]) == pytest.approx(m[0] * abs(g_y), rel=1e-3)
+    assert abs(snap.angle[0]) < 1e-3 and abs(snap.vel[0, 2]) < 1e-3

@@ -35,12 +35,13 @@ TOL_ANGLE = 1e-7  # rad
 KINDS = {FLOOR: "floor", WALL: "wall", SYMMETRY: "symmetry", SLEEPER: "sleeper"}
 
 
-def scene(integrator, sliding):
+def scene(integrator, sliding, symmetry_dashpot=True):
     return load_scene(None, [
         f"grains.count={N}", "grains.r_min=0.004", "grains.r_max=0.006", "seed=3",
         "container.width=0.036", "container.height=0.1", "record.openings=false",
         "contact.friction=on", "contact.mu=0.3", "contact.mu_wall=0.4",
         f"solver.integrator={integrator}", f"contact.sliding={sliding}",
+        f"contact.symmetry_dashpot={str(symmetry_dashpot).lower()}",
         "sleeper.mass=2", "load.F0=20"])
 
 
@@ -62,10 +63,10 @@ def dropped(sim, x, angle, body):
     return np.array(y_out)
 
 
-def start(integrator, sliding):
+def start(integrator, sliding, symmetry_dashpot=True):
     """The engine and the reference at the same state: grains dropped in two rows and one
     on top, thrown towards the walls and down, the sleeper 0.5 mm above them, falling."""
-    sc = scene(integrator, sliding)
+    sc = scene(integrator, sliding, symmetry_dashpot)
     sim = Simulation(sc)
     g = sim.states[0].grains
     rng = np.random.default_rng(1)
@@ -85,7 +86,7 @@ def start(integrator, sliding):
         k_n=sc.k_n, k_t=sc.k_t, alpha_n=sc.contact.alpha_n, alpha_t=sc.contact.alpha_t,
         mu=sc.contact.mu, mu_wall=sc.contact.mu_wall, dt=sc.solver.dt, g=G,
         sliding=sliding, force_point=sc.contact.force_point, integrator=integrator,
-        gear_values=sc.solver.gear_values,
+        gear_values=sc.solver.gear_values, symmetry_dashpot=sc.contact.symmetry_dashpot,
         sleeper=dict(x0=P[Engine.P_SLEEPER_XL], x1=P[Engine.P_SLEEPER_XR],
                      height=P[Engine.P_SLEEPER_H], mass=sc.sleeper.mass, F0=sc.load.F0,
                      dF=sc.load.dF, omega=P[Engine.P_OMEGA], cyclic=False))
@@ -95,9 +96,9 @@ def start(integrator, sliding):
     return sc, sim, ref
 
 
-def engine_run(integrator, sliding):
+def engine_run(integrator, sliding, symmetry_dashpot=True):
     """Snapshots of the engine every CHUNK steps, and the reference at the start."""
-    sc, sim, ref = start(integrator, sliding)
+    sc, sim, ref = start(integrator, sliding, symmetry_dashpot)
     snaps = []
     for _ in range(STEPS // CHUNK):
         sim.step(CHUNK, sc.solver.dt)
@@ -110,9 +111,10 @@ def departure(snap, ref):
             abs(snap.sleeper_y - ref.s[0]))
 
 
-@pytest.mark.parametrize("integrator,sliding", [("verlet", "paper"), ("gear", "capped")])
-def test_engine_follows_the_reference(integrator, sliding):
-    snaps, ref = engine_run(integrator, sliding)
+@pytest.mark.parametrize("integrator,sliding,symmetry_dashpot", [
+    ("verlet", "paper", True), ("gear", "capped", True), ("gear", "paper", False)])
+def test_engine_follows_the_reference(integrator, sliding, symmetry_dashpot):
+    snaps, ref = engine_run(integrator, sliding, symmetry_dashpot)
     steps = {"stick": 0, "slide": 0}
     kinds = dict.fromkeys(["grain", *KINDS.values()], 0)
     for c, snap in enumerate(snaps):

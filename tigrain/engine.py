@@ -114,6 +114,7 @@ class Layout:
     schedule: str = "scene"  # "scene" (scene-serial) or "grain" (grain-parallel)
     pair_gaps: bool = True  # skip pairs apart since the build (Engine.pair_gap); tests: off
     settle_damping: bool = False  # local damping compiled in (protocol.settle_damping > 0)
+    symmetry_dashpot: bool = True  # the symmetry plane's tangential dashpot (docs/model.md)
 
 
 #: Per-step statistics a grain-parallel step gathers per scene (``Engine.step_stat``).
@@ -474,6 +475,9 @@ class Engine:
         kt = self.param[s, Engine.P_KT]
         gam_n = self.param[s, Engine.P_ALPHA_N] * ti.sqrt(m_red * kn)
         gam_t = self.param[s, Engine.P_ALPHA_T] * ti.sqrt(m_red * kt)
+        if ti.static(not self.layout.symmetry_dashpot):
+            if j == N + SYMMETRY:
+                gam_t = 0.0  # with mu = 0 there: no tangential force at all
         ci = vec2(self.grain_q[s, i][0], self.grain_q[s, i][1])
         ri = point - ci
         vi = self.point_velocity(s, i, ri)

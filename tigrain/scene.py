@@ -113,6 +113,12 @@ class Contact:
     friction: str = _f("auto", compile=True,
                        doc="'auto': tangential history only if some mu > 0; 'on'; 'off'",
                        check=one_of("auto", "on", "off"))
+    symmetry_dashpot: bool = _f(True, compile=True,
+                                doc="true: the symmetry plane takes the law with mu = 0, whose "
+                                    "sliding branch keeps -gamma_t v_t under contact.sliding = "
+                                    "'paper'; false: it carries no tangential force at all "
+                                    "(static loads then fall more often into the self-excited "
+                                    "cycle of docs/model.md, \"The symmetry plane\")")
 
 
 @dataclass(frozen=True)

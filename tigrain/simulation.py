@@ -155,6 +155,7 @@ def layout_for(scenes: list[Scene]) -> Layout:
         integrator=first.solver.integrator, gear_values=first.solver.gear_values,
         friction=first.friction_on, sliding=first.contact.sliding,
         force_point=first.contact.force_point,
+        symmetry_dashpot=first.contact.symmetry_dashpot,
         sleeper=first.sleeper.enabled, energy=rec.energy, openings=rec.openings,
         openings_capacity=rec.openings_capacity,
         schedule=schedule_for(first.solver.schedule, first.solver.arch),
