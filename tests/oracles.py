@@ -36,9 +36,10 @@ def area(poly: np.ndarray) -> float:
     return 0.5 * float(cross(poly, np.roll(poly, -1, axis=0)).sum())
 
 
-def crossing_points(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
-    """Every intersection point of an edge of P with an edge of Q (brute force)."""
-    pts = []
+def oriented_crossings(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every intersection point of an edge of P with an edge of Q (brute force), each with
+    +1 where P's outline (CCW) leaves Q and -1 where it enters it."""
+    pts, signs = [], []
     for k in range(len(P)):
         a, b = P[k], P[(k + 1) % len(P)]
         for m in range(len(Q)):
@@ -51,7 +52,13 @@ def crossing_points(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
             u = cross(c - a, r) / den
             if 0 <= t <= 1 and 0 <= u <= 1:
                 pts.append(a + t * r)
-    return np.array(pts).reshape(-1, 2)
+                signs.append(-1.0 if cross(s, r) > 0.0 else 1.0)  # to s's left: inside Q
+    return np.array(pts).reshape(-1, 2), np.array(signs)
+
+
+def crossing_points(P: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """Every intersection point of an edge of P with an edge of Q (brute force)."""
+    return oriented_crossings(P, Q)[0]
 
 
 def contact_frame(P: np.ndarray, Q: np.ndarray, cq: np.ndarray):

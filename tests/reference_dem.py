@@ -39,7 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from oracles import clip_polygon, cross
+from oracles import clip_polygon, cross, oriented_crossings
 
 FLOOR, WALL, SYMMETRY, SLEEPER = range(4)
 
@@ -87,28 +87,6 @@ def line_crossings(P: np.ndarray, n: np.ndarray, c: float) -> np.ndarray:
         if (fp >= 0) != (fq >= 0):
             pts.append(p + fp / (fp - fq) * (q - p))
     return np.array(pts).reshape(-1, 2)
-
-
-def oriented_crossings(P: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Where P's edges cross Q's (every edge against every edge), each with +1 where P's
-    outline leaves Q and -1 where it enters. The overlap's contact segment is the sum of
-    (exit - entry) over its arcs: the segment joining the two points of the generic
-    contact, the sum of the two chords where two corners cross each other."""
-    pts, signs = [], []
-    for k in range(len(P)):
-        a, b = P[k], P[(k + 1) % len(P)]
-        for m in range(len(Q)):
-            c, d = Q[m], Q[(m + 1) % len(Q)]
-            r, e = b - a, d - c
-            den = cross(r, e)
-            if den == 0.0:
-                continue
-            t = cross(c - a, e) / den
-            u = cross(c - a, r) / den
-            if 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0:
-                pts.append(a + t * r)
-                signs.append(-1.0 if cross(e, r) > 0.0 else 1.0)  # to e's left: inside Q
-    return np.array(pts).reshape(-1, 2), np.array(signs)
 
 
 @dataclass
@@ -178,6 +156,9 @@ class ReferenceDEM:
         area, centroid = polygon_centroid(inter)
         if area <= 0.0:
             return None
+        # the contact segment: the sum of (exit - entry) over the overlap's arcs, i.e. the
+        # segment joining the two points of the generic contact, the two chords summed
+        # where two corners cross each other
         pts, signs = oriented_crossings(P, Q)
         if len(pts) < 2:
             raise NotImplementedError("no crossing point (one polygon inside the other)")
