@@ -63,30 +63,21 @@ def polygon_centroid(poly: np.ndarray) -> tuple[float, np.ndarray]:
     return 0.5 * a2, poly[0] + g
 
 
-def clip_halfplane(P: np.ndarray, n: np.ndarray, c: float) -> np.ndarray:
-    """The part of polygon P inside the region ``n . p >= c`` (one Sutherland-Hodgman pass)."""
-    out = []
+def clip_halfplane(P: np.ndarray, n: np.ndarray, c: float) -> tuple[np.ndarray, np.ndarray]:
+    """The part of polygon P inside the region ``n . p >= c`` (one Sutherland-Hodgman
+    pass), and the points where P's edges cross the line ``n . p = c``."""
+    inside, crossings = [], []
     m = len(P)
     for k in range(m):
         p, q = P[k], P[(k + 1) % m]
         fp, fq = n @ p - c, n @ q - c
         if fp >= 0:
-            out.append(p)
+            inside.append(p)
         if (fp >= 0) != (fq >= 0):
-            out.append(p + fp / (fp - fq) * (q - p))
-    return np.array(out).reshape(-1, 2)
-
-
-def line_crossings(P: np.ndarray, n: np.ndarray, c: float) -> np.ndarray:
-    """Where P's edges cross the line ``n . p = c``."""
-    pts = []
-    m = len(P)
-    for k in range(m):
-        p, q = P[k], P[(k + 1) % m]
-        fp, fq = n @ p - c, n @ q - c
-        if (fp >= 0) != (fq >= 0):
-            pts.append(p + fp / (fp - fq) * (q - p))
-    return np.array(pts).reshape(-1, 2)
+            x = p + fp / (fp - fq) * (q - p)
+            inside.append(x)
+            crossings.append(x)
+    return np.array(inside).reshape(-1, 2), np.array(crossings).reshape(-1, 2)
 
 
 @dataclass
@@ -170,13 +161,12 @@ class ReferenceDEM:
         return area, n, pts.mean(axis=0), centroid, L
 
     def frame_halfplane(self, P, n, c):
-        inter = clip_halfplane(P, n, c)
+        inter, pts = clip_halfplane(P, n, c)
         if len(inter) < 3:
             return None
         area, centroid = polygon_centroid(inter)
         if area <= 0.0:
             return None
-        pts = line_crossings(P, n, c)
         if len(pts) != 2:
             raise NotImplementedError(f"{len(pts)} crossing points with a wall")
         L = float(np.linalg.norm(pts[1] - pts[0]))
