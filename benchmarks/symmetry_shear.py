@@ -3,12 +3,13 @@
 Under the paper's sliding law the contact law with ``mu = 0`` keeps ``-gamma_t v_t``
 (eqa4's sliding branch), so a symmetry plane read as "the law with mu = 0"
 (``contact.symmetry_dashpot = true``, the default) carries a viscous shear; read as a
-symmetry condition (``false``) it carries none. This
-study sets up each seed's bed once (deposition and static load, with the dashpot: the
-default), loads the same bed with each setting, and reports per setting the settlement after the
-first and the last cycle, ``B`` of the log law, the median peak acceleration, and over
-one more cycle the symmetry plane's shear: the mean over 100 snapshots of the sum of
-``|F_t|`` of its contacts, beside the sum of their ``F_n``.
+symmetry condition (``false``) it carries none. This study sets up each seed's bed once
+(deposition and static load, with the dashpot: the default), loads the same bed with
+each setting, and reports per setting the settlement after the first and the last
+cycle, ``B`` of the log law, the median peak acceleration, and over one more cycle the
+symmetry plane's shear: the mean over 100 snapshots of the sum of ``|F_t|`` of its
+contacts, beside the sum of their ``F_n``; and the paired differences over the beds
+(``ensemble.paired_differences``).
 
     python benchmarks/symmetry_shear.py [--scene assets/scenes/partial.toml] [--seeds 12]
         [--first-seed 1] [--cycles 10] [--set key=value ...] [--json runs/symmetry.json]
@@ -33,7 +34,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
 from analysis.settlement import fit_log_law  # noqa: E402
+from ensemble import paired_differences  # noqa: E402
 from tigrain.engine import SYMMETRY, Engine  # noqa: E402
 from tigrain.errors import SimulationError  # noqa: E402
 from tigrain.scene import load_scene  # noqa: E402
@@ -120,10 +124,9 @@ def main(argv=None) -> int:
 
     def row(name, key, pick):
         x = {d: np.array([pick(v) for v in results[d][key]]) for d in SETTINGS}
-        diff = x[False] - x[True]
-        k = len(diff)
+        mean, se = paired_differences(x[False], x[True])
         print(f"{name:<30} {x[True].mean():10.4f} {x[False].mean():10.4f} "
-              f"{diff.mean():+10.4f} +- {diff.std(ddof=1) / np.sqrt(k):.4f}")
+              f"{mean:+10.4f} +- {se:.4f}")
 
     print(f"{len(seeds)} beds (seeds {seeds[0]}-{seeds[-1]}), {args.cycles} cycles, "
           f"{' '.join(args.overrides) or 'scene defaults'}; wall {wall:.0f} s")
