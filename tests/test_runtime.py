@@ -27,3 +27,38 @@ def test_kernel_compile_errors_still_name_file_line_and_function():
     line = 1 + next(k for k, s in enumerate(src) if s.strip().startswith("return name_that"))
     assert f'File "{__file__}", line {line}, in does_not_compile' in msg
     assert "name_that_is_not_defined" in msg
+
+
+def test_sources_are_read_once_a_function_and_still_located():
+    """The front end's source text is kept per function (``runtime._source_once``): a
+    ``ti.func`` inlined at several call sites gives each its own result, and an error in
+    it, reached from its second call site, still names its file and line."""
+    runtime.init(once=True)
+    from taichi.lang import kernel_impl
+
+    assert getattr(kernel_impl._get_tree_and_ctx, "_tigrain", False)
+
+    @ti.func
+    def twice(x):
+        return 2 * x
+
+    @ti.kernel
+    def calls(a: ti.i32) -> ti.i32:
+        return twice(a) + twice(a + 1) * 10
+
+    assert calls(3) == 6 + 80 and calls(5) == 10 + 120
+
+    @ti.func
+    def broken(x):
+        return x + undefined_in_the_func  # noqa: F821
+
+    @ti.kernel
+    def reaches_it(a: ti.i32) -> ti.i32:
+        return twice(a) + broken(a)
+
+    with pytest.raises(Exception) as err:
+        reaches_it(1)
+    src = Path(__file__).read_text().splitlines()
+    line = 1 + next(k for k, s in enumerate(src) if "undefined_in_the_func" in s
+                    and s.strip().startswith("return"))
+    assert f'File "{__file__}", line {line}, in broken' in str(err.value)

@@ -53,6 +53,8 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
         kwargs["cpu_max_num_threads"] = int(threads)
     if not debug and os.environ.get("TIGRAIN_TI_SOURCE_EXCERPTS") != "1":
         _short_positions()
+    if os.environ.get("TIGRAIN_TI_SOURCE_CACHE") != "0":
+        _source_once()
     ti.init(**kwargs)
     _state["key"] = key
 
@@ -78,6 +80,56 @@ def _short_positions() -> None:
 
     get_pos_info._tigrain = True
     ASTTransformerContext.get_pos_info = get_pos_info
+
+
+def _source_once() -> None:
+    """Taichi's front end reads a function's source afresh each time it inlines a call of
+    it (``kernel_impl._get_tree_and_ctx``: ``inspect.getsourcelines``, whose block search
+    tokenizes the file, and ``textwrap.fill`` of every line): about 780 times for the
+    engine's kernels, once for each call site of each ``ti.func``. Here the file name, the
+    lines and the first line number are kept per function and the rest runs as Taichi's
+    own (a fresh ``ast.parse`` each call: the transformer writes into the tree). The same
+    kernels; other Taichi versions are left alone."""
+    try:
+        from taichi.lang import kernel_impl
+    except ImportError:  # pragma: no cover - another Taichi layout
+        return
+    original = getattr(kernel_impl, "_get_tree_and_ctx", None)
+    if (original is None or getattr(original, "_tigrain", False)
+            or ti.__version__ != (1, 7, 4)):
+        return
+    import ast
+    import textwrap
+
+    from taichi.lang.ast.ast_transformer_utils import ASTTransformerContext
+
+    sources: dict = {}
+
+    def source_of(func):
+        if func not in sources:
+            src, start = kernel_impl.getsourcelines(func)
+            src = [textwrap.fill(line, tabsize=4, width=9999) for line in src]
+            sources[func] = (kernel_impl.getsourcefile(func), src, start,
+                             textwrap.dedent("\n".join(src)))
+        return sources[func]
+
+    def _get_tree_and_ctx(self, excluded_parameters=(), is_kernel=True, arg_features=None,
+                          args=None, ast_builder=None, is_real_function=False):
+        file, src, start_lineno, text = source_of(self.func)
+        tree = ast.parse(text)
+        tree.body[0].decorator_list = []
+        global_vars = kernel_impl._get_global_vars(self.func)
+        if is_kernel or is_real_function:
+            for i in self.template_slot_locations:
+                global_vars[self.arguments[i].name] = args[i]
+        return tree, ASTTransformerContext(
+            excluded_parameters=excluded_parameters, is_kernel=is_kernel, func=self,
+            arg_features=arg_features, global_vars=global_vars, argument_data=args,
+            src=list(src), start_lineno=start_lineno, file=file, ast_builder=ast_builder,
+            is_real_function=is_real_function)
+
+    _get_tree_and_ctx._tigrain = True
+    kernel_impl._get_tree_and_ctx = _get_tree_and_ctx
 
 
 def initialised() -> bool:
