@@ -728,19 +728,30 @@ def _best_split(acc: np.ndarray, B: np.ndarray, w: np.ndarray, min_side: int):
     """The least-squares split of runs sorted by ``acc``: ``(k, wrss, sorted acc)`` with
     the first ``k`` sorted runs below, or None when no split between distinct accelerations leaves
     ``min_side`` runs on each side."""
-    order = np.argsort(acc, kind="stable")
-    a, y, ww = acc[order], B[order], w[order]
-    cw, cy, cyy = np.cumsum(ww), np.cumsum(ww * y), np.cumsum(ww * y * y)
-    k = np.arange(1, a.size)  # candidate sizes of the lower side
-    ok = (a[k] > a[k - 1]) & (k >= min_side) & (a.size - k >= min_side)
-    if not np.any(ok):
+    k, wrss, a = _best_splits(acc[None], B[None], w[None], min_side)
+    if k[0] < 0:
         return None
-    k = k[ok]
-    w_lo, y_lo, yy_lo = cw[k - 1], cy[k - 1], cyy[k - 1]
-    w_hi, y_hi, yy_hi = cw[-1] - w_lo, cy[-1] - y_lo, cyy[-1] - yy_lo
-    wrss = (yy_lo - y_lo**2 / w_lo) + (yy_hi - y_hi**2 / w_hi)
-    best = int(np.argmin(wrss))
-    return int(k[best]), float(max(wrss[best], 0.0)), a
+    return int(k[0]), float(max(wrss[0], 0.0)), a[0]
+
+
+def _best_splits(acc: np.ndarray, B: np.ndarray, w: np.ndarray, min_side: int):
+    """:func:`_best_split` of each row of ``acc``, ``B``, ``w`` (shape (R, N)) at once:
+    ``(k, wrss, sorted acc)``, with ``k = -1`` for a row that has no split. The sums run
+    along each row in the same order as for one row alone: the same numbers."""
+    order = np.argsort(acc, axis=1, kind="stable")
+    a, y, ww = (np.take_along_axis(x, order, axis=1) for x in (acc, B, w))
+    cw, cy, cyy = (np.cumsum(x, axis=1) for x in (ww, ww * y, ww * y * y))
+    n = a.shape[1]
+    k = np.arange(1, n)  # candidate sizes of the lower side
+    ok = (a[:, k] > a[:, k - 1]) & (k >= min_side) & (n - k >= min_side)
+    w_lo, y_lo, yy_lo = cw[:, k - 1], cy[:, k - 1], cyy[:, k - 1]
+    w_hi, y_hi, yy_hi = cw[:, -1:] - w_lo, cy[:, -1:] - y_lo, cyy[:, -1:] - yy_lo
+    with np.errstate(divide="ignore", invalid="ignore"):
+        wrss = np.where(ok, (yy_lo - y_lo**2 / w_lo) + (yy_hi - y_hi**2 / w_hi), np.inf)
+    best = np.argmin(wrss, axis=1)
+    rows = np.arange(a.shape[0])
+    found = ok[rows, best]
+    return np.where(found, k[best], -1), wrss[rows, best], a
 
 
 def fit_step(
@@ -813,13 +824,11 @@ def fit_step(
     used = 0
     if n_boot > 0:
         rng = np.random.default_rng(seed)
-        cs = []
-        for _ in range(n_boot):
-            idx = rng.integers(0, acc.size, acc.size)
-            sp = _best_split(acc[idx], B[idx], weights[idx], min_side)
-            if sp is not None:
-                kb, _, ab = sp
-                cs.append(0.5 * (ab[kb - 1] + ab[kb]))
+        # all resamples at once: the generator's draws in the same order as one by one
+        idx = rng.integers(0, acc.size, (n_boot, acc.size))
+        kb, _, ab = _best_splits(acc[idx], B[idx], weights[idx], min_side)
+        rows = np.flatnonzero(kb >= 0)
+        cs = 0.5 * (ab[rows, kb[rows] - 1] + ab[rows, kb[rows]])
         used = len(cs)
         if used:
             q = 0.5 * (1.0 - level)

@@ -282,6 +282,26 @@ def test_step_interval_coverage():
     assert 0.80 * reps < covered < 0.99 * reps
 
 
+def test_step_bootstrap_is_its_resamples_fitted_one_by_one():
+    """The resamples are split all at once; each gives the threshold that a fit of that
+    resample alone gives, so the interval is their quantiles, to the bit."""
+    acc, B = step_data(seed=3)
+    acc = np.round(acc, 1)  # ties: some resamples have few distinct accelerations
+    w = np.random.default_rng(4).uniform(0.5, 2.0, acc.size)
+    fit = fit_step(acc, B, weights=w, n_boot=400, seed=5, min_side=3)
+    rng = np.random.default_rng(5)
+    thresholds = []
+    for _ in range(400):
+        idx = rng.integers(0, acc.size, acc.size)
+        try:
+            thresholds.append(fit_step(acc[idx], B[idx], weights=w[idx], n_boot=0,
+                                       min_side=3).threshold)
+        except ValueError:  # no split of this resample
+            pass
+    assert fit.n_boot == len(thresholds)
+    assert fit.threshold_interval == tuple(np.quantile(thresholds, [0.025, 0.975]))
+
+
 def test_step_is_the_least_squares_split():
     rng = np.random.default_rng(8)
     for _ in range(20):
