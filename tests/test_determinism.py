@@ -8,7 +8,10 @@ recordings: every scalar series on ``time`` and ``cycle``, the exact poses, the 
 outlines, the sleeper, the contact network, the openings and the scene.
 
 The helpers here (one uninterrupted reference run per session, ``tigrain run`` in a
-subprocess, the comparison) are shared with ``test_failure_safety.py``.
+subprocess, the comparison) are shared with ``test_failure_safety.py``. The reference run
+also stores its set-up in a session folder (``tigrain run --setups``): the stopped runs of
+``test_failure_safety.py``, which are about what happens after it, take it from there; the
+runs here make their own.
 """
 
 from __future__ import annotations
@@ -43,8 +46,12 @@ def child_env(**extra: str) -> dict[str, str]:
     return dict(os.environ, OPENBLAS_NUM_THREADS="1", MPLBACKEND="Agg", **extra)
 
 
-def start_run(out: Path, *args: str, env: dict | None = None) -> subprocess.Popen:
-    """Start ``tigrain run quick.toml -o OUT`` with the cycles and checkpoints of this file."""
+def start_run(out: Path, *args: str, env: dict | None = None,
+              setups: Path | None = None) -> subprocess.Popen:
+    """Start ``tigrain run quick.toml -o OUT`` with the cycles and checkpoints of this file
+    (with ``setups``, the set-up is taken from that folder, or stored there)."""
+    if setups is not None:
+        args = (*args, "--setups", str(setups))
     cmd = command("run", SCENE, "-o", str(out), "--no-progress", *SCENE_ARGS, *args)
     return subprocess.Popen(cmd, cwd=ROOT, env=env or child_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
@@ -61,12 +68,19 @@ def check_ok(done: subprocess.CompletedProcess) -> None:
 
 
 def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The uninterrupted run (alone, one process), made once per session."""
+    """The uninterrupted run (alone, one process), made once per session; it stores its
+    set-up in :func:`reference_setups`."""
     if "alone" not in _reference or not _reference["alone"].exists():
-        out = tmp_path_factory.mktemp("reference") / "alone.rrd"
-        check_ok(finish(start_run(out)))
+        folder = tmp_path_factory.mktemp("reference")
+        out = folder / "alone.rrd"
+        check_ok(finish(start_run(out, setups=folder / "setups")))
         _reference["alone"] = out
     return _reference["alone"]
+
+
+def reference_setups(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The folder holding the reference run's set-up (``tigrain run --setups``)."""
+    return reference(tmp_path_factory).parent / "setups"
 
 
 # -------------------------------------------------------------------------------- comparison
@@ -115,12 +129,18 @@ def _equal(x, y) -> bool:
     return x == y
 
 
-def assert_same_data(a: Run, b: Run, *, resumed: bool = False) -> None:
+def assert_same_data(a: Run, b: Run, *, resumed: bool = False,
+                     setup_shared: bool = False) -> None:
     """``a`` and ``b`` recorded the same data, bit for bit; with ``resumed``, ``b``'s log
-    may have its extra "loading resumed" lines."""
+    may have its extra "loading resumed" lines; with ``setup_shared``, it has the one
+    "set-up shared" line of a run that took its set-up from a folder."""
     da, db = recorded_data(a), recorded_data(b)
     if resumed:
         db["log"] = [e for e in db["log"] if not e[2].startswith("loading resumed")]
+    if setup_shared:
+        shared = [e for e in db["log"] if e[2].startswith("set-up shared")]
+        assert len(shared) == 1, shared
+        db["log"] = [e for e in db["log"] if e not in shared]
     assert da.keys() == db.keys(), set(da) ^ set(db)
     differ = [k for k in da if not _equal(da[k], db[k])]
     assert not differ, f"{a.path} and {b.path} differ in {differ}"

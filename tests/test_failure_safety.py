@@ -5,7 +5,8 @@ SIGKILL at a seeded random moment after their first checkpoint (during loading):
 recording reads back with its stop reason (none for SIGKILL) and holds a prefix of the
 uninterrupted run; ``tigrain run --resume`` then completes it into one recording, same
 recording id, whose data equal the uninterrupted run's bit for bit (the reference run of
-``test_determinism.py``). A full disk (a file size limit) stops a run with an error and a
+``test_determinism.py``; these runs take its set-up, the deposition and static load not
+being what they are about). A full disk (a file size limit) stops a run with an error and a
 readable recording that says why; unwritable outputs and invalid resumes are errors before
 any simulation starts.
 """
@@ -29,7 +30,7 @@ from analysis.io import RecordingReadError, load_run
 from recordings import bare_recording
 from test_determinism import (CHECKPOINT_EVERY, CYCLES, ROOT, SCENE, SCENE_ARGS,
                               assert_same_data, check_ok, child_env, command, finish,
-                              reference, start_run)
+                              reference, reference_setups, start_run)
 
 #: Exit status and recorded stop reason of a run stopped by each signal.
 STOPS = {
@@ -43,12 +44,14 @@ def checkpoint_of(out: Path) -> Path:
     return out.with_suffix(".ckpt.npz")
 
 
-def stop_during_loading(runs: dict[int, Path], seed: int) -> dict[int, subprocess.CompletedProcess]:
-    """Start one run per signal at once; send each its signal a seeded random time after
-    the run's first checkpoint (so during loading, with a checkpoint to resume from)."""
+def stop_during_loading(runs: dict[int, Path], seed: int,
+                        setups: Path) -> dict[int, subprocess.CompletedProcess]:
+    """Start one run per signal at once (their set-up taken from ``setups``); send each its
+    signal a seeded random time after the run's first checkpoint (so during loading, with
+    a checkpoint to resume from)."""
     rng = random.Random(seed)
     delays = {sig: rng.uniform(0.05, 0.8) for sig in runs}
-    procs = {sig: start_run(out) for sig, out in runs.items()}
+    procs = {sig: start_run(out, setups=setups) for sig, out in runs.items()}
     due: dict[int, float] = {}
     pending = set(runs)
     deadline = time.monotonic() + 300
@@ -98,7 +101,7 @@ def check_resumed(out: Path, stopped, full) -> None:
     assert resumed.recording_id == stopped.recording_id
     assert resumed.properties["recording.start_time"] == stopped.properties["recording.start_time"]
     assert resumed.ok and resumed.stop_reason == "completed" and not resumed.truncated
-    assert_same_data(full, resumed, resumed=True)
+    assert_same_data(full, resumed, resumed=True, setup_shared=True)
     assert any(e.text.startswith("loading resumed") for e in resumed.log())
     assert not checkpoint_of(out).exists()
 
@@ -136,11 +139,14 @@ def kill_resumed_after_its_next_checkpoint(out: Path) -> int | None:
 def stopped(tmp_path_factory) -> dict[int, Path]:
     """Runs stopped by SIGINT, SIGTERM and SIGKILL during loading (run at the same time);
     their recordings and checkpoints, left as the stops left them (tests work on copies)."""
+    setups = reference_setups(tmp_path_factory)
     folder = tmp_path_factory.mktemp("stopped")
     runs = {sig: folder / f"{signal.Signals(sig).name}.rrd" for sig in STOPS}
-    results = stop_during_loading(runs, seed=7)
+    results = stop_during_loading(runs, seed=7, setups=setups)
     for sig, done in results.items():
         assert done.returncode == STOPS[sig][0], (signal.Signals(sig).name, done.stderr[-2000:])
+    for out in runs.values():  # each took the reference run's set-up
+        assert any(e.text.startswith("set-up shared") for e in load_run(out).log()), out
     return runs
 
 
@@ -182,7 +188,7 @@ def test_sigkill_leaves_a_readable_prefix_and_resumes_twice_to_the_result(killed
     else:
         again = load_run(out)
         assert again.ok and again.recording_id == stopped.recording_id
-        assert_same_data(full, again, resumed=True)
+        assert_same_data(full, again, resumed=True, setup_shared=True)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
@@ -337,7 +343,8 @@ def test_full_disk_stops_cleanly_and_resume_completes(tmp_path_factory, tmp_path
         from apps.cli import main
         sys.exit(main(sys.argv[2:]))
     """)
-    args = ["run", SCENE, "-o", str(out), "--no-progress", *SCENE_ARGS]
+    args = ["run", SCENE, "-o", str(out), "--no-progress", *SCENE_ARGS,
+            "--setups", str(reference_setups(tmp_path_factory))]
     done = subprocess.run([sys.executable, "-c", code, str(room), *args], cwd=ROOT,
                           env=child_env(), capture_output=True, text=True, timeout=300)
     assert done.returncode == 2, done.stderr[-3000:]
