@@ -53,7 +53,7 @@ def test_a_run_on_a_shared_set_up_records_what_it_records_alone(runs):
     shared, own = load_run(folder / "b-shared.rrd"), load_run(folder / "b-alone.rrd")
     messages = [e.text for e in shared.log() if e.text.startswith("set-up shared")]
     assert len(messages) == 1 and "made_by=quick" in messages[0]
-    assert_same_data(own, _without_message(shared))
+    assert_same_data(own, shared, setup_shared=True)
     assert reused.bed == alone.bed and reused.static == alone.static
     assert reused.wall_time["setup"] < alone.wall_time["setup"]
     # the load did act: A's other amplitude gave other cycles
@@ -76,19 +76,6 @@ def test_a_set_up_of_other_code_is_made_again(runs, tmp_path):
     assert not any(e.text.startswith("set-up shared") for e in load_run(tmp_path / "a.rrd").log())
     with open(path, "rb") as fh:
         assert pickle.load(fh)["code"] != "0" * 40  # stored anew by this code
-
-
-class _without_message:
-    """A recording read back, less its "set-up shared" log line."""
-
-    def __init__(self, run):
-        self._run = run
-
-    def __getattr__(self, name):
-        return getattr(self._run, name)
-
-    def log(self):
-        return [e for e in self._run.log() if not e.text.startswith("set-up shared")]
 
 
 def test_tigrain_run_shares_set_ups_through_a_folder(tmp_path, capsys):
