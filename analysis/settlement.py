@@ -734,6 +734,9 @@ def _best_split(acc: np.ndarray, B: np.ndarray, w: np.ndarray, min_side: int):
     return int(k[0]), float(max(wrss[0], 0.0)), a[0]
 
 
+_BOOT_BLOCK = 1 << 20  # elements of a block of bootstrap resamples (fit_step)
+
+
 def _best_splits(acc: np.ndarray, B: np.ndarray, w: np.ndarray, min_side: int):
     """:func:`_best_split` of each row of ``acc``, ``B``, ``w`` (shape (R, N)) at once:
     ``(k, wrss, sorted acc)``, with ``k = -1`` for a row that has no split. The sums run
@@ -824,11 +827,17 @@ def fit_step(
     used = 0
     if n_boot > 0:
         rng = np.random.default_rng(seed)
-        # all resamples at once: the generator's draws in the same order as one by one
-        idx = rng.integers(0, acc.size, (n_boot, acc.size))
-        kb, _, ab = _best_splits(acc[idx], B[idx], weights[idx], min_side)
-        rows = np.flatnonzero(kb >= 0)
-        cs = 0.5 * (ab[rows, kb[rows] - 1] + ab[rows, kb[rows]])
+        # Many resamples at once, in blocks of rows that keep the arrays (some twenty of
+        # a block's shape) near _BOOT_BLOCK elements whatever the number of runs: the
+        # generator's draws come in the same order as one resample at a time.
+        rows_per_block = max(1, _BOOT_BLOCK // acc.size)
+        cs = []
+        for start in range(0, n_boot, rows_per_block):
+            idx = rng.integers(0, acc.size, (min(rows_per_block, n_boot - start), acc.size))
+            kb, _, ab = _best_splits(acc[idx], B[idx], weights[idx], min_side)
+            rows = np.flatnonzero(kb >= 0)
+            cs.append(0.5 * (ab[rows, kb[rows] - 1] + ab[rows, kb[rows]]))
+        cs = np.concatenate(cs)
         used = len(cs)
         if used:
             q = 0.5 * (1.0 - level)

@@ -302,6 +302,18 @@ def test_step_bootstrap_is_its_resamples_fitted_one_by_one():
     assert fit.threshold_interval == tuple(np.quantile(thresholds, [0.025, 0.975]))
 
 
+def test_step_bootstrap_blocks_change_nothing(monkeypatch):
+    """The resamples are drawn and split in blocks of rows (memory bounded for many
+    runs); blocks of one, three and all rows give the same interval to the bit."""
+    import analysis.settlement as settlement
+    acc, B = step_data(seed=6)
+    whole = fit_step(acc, B, n_boot=500, seed=2)
+    for rows in (1, 3, 499):
+        monkeypatch.setattr(settlement, "_BOOT_BLOCK", rows * acc.size)
+        fit = fit_step(acc, B, n_boot=500, seed=2)
+        assert (fit.threshold_interval, fit.n_boot) == (whole.threshold_interval, whole.n_boot)
+
+
 def test_step_is_the_least_squares_split():
     rng = np.random.default_rng(8)
     for _ in range(20):
