@@ -11,6 +11,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = ROOT / "assets" / "scenes" / "quick.toml"
 KEYS = {"case", "n_grains", "n_scenes", "workers", "dt", "integrator", "steps_per_s",
@@ -62,3 +64,29 @@ def test_scale_record_names_its_schedule_and_threads(tmp_path):
     assert rec["contacts"] > 80  # a settled bed: more contacts than grains
     assert rec["grain_steps_per_s_min"] <= rec["grain_steps_per_s"] <= rec[
         "grain_steps_per_s_max"]
+
+
+def test_lammps_reference_offsets_each_outline_by_its_rounding():
+    """``benchmarks/lammps_reference.py`` gives LAMMPS each hexagon moved inwards by the
+    rounding radius, so that the rounded outline is the grain's: every offset edge is
+    parallel to the grain's edge, ``r`` inside it."""
+    import numpy as np
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import lammps_reference
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        # a convex CCW hexagon: an ellipse's points at sorted random angles
+        ang = np.sort(rng.uniform(0.0, 2.0 * np.pi, 6))
+        a, b = rng.uniform(2e-3, 6e-3, 2)
+        poly = np.c_[a * np.cos(ang), b * np.sin(ang)]
+        if np.min(np.diff(np.r_[ang, ang[0] + 2.0 * np.pi])) < 0.2:
+            continue  # (nearly coincident vertices)
+        r = 5e-6
+        inner = lammps_reference.inward_offset(poly.copy(), r)
+        for k in range(6):
+            e = poly[(k + 1) % 6] - poly[k]
+            n_in = np.array([-e[1], e[0]]) / np.linalg.norm(e)  # inward normal (CCW)
+            for end in (inner[k], inner[(k + 1) % 6]):
+                assert (end - poly[k]) @ n_in == pytest.approx(r, rel=1e-6)

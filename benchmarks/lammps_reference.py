@@ -1,0 +1,196 @@
+"""LAMMPS's polygon style on the bench's settled bed, timed beside tigrain in the same hour.
+
+    python benchmarks/lammps_reference.py --lmp PATH/TO/lmp [--rounds 6] [--steps 20000]
+        [--lmp-env NAME=VALUE ...] [--out DIR]
+
+The 3.4 M grain-steps/s target of ``settled-175`` is "about 3x what LAMMPS's polygon style
+does on the same scene" (``shared/design/platform.md``: 1.1 M). This machine's speed moves
+by 2x from hour to hour, so a rate measured today is compared here with LAMMPS measured in
+the same minutes, alternately, one process at a time: the ratio of the two does not
+depend on the hour.
+
+The scene given to LAMMPS (``pair_style body/rounded/polygon``, ``fix nve/body``,
+``fix wall/body/polygon``) is the bench's cached ``settled-175`` bed of
+``assets/scenes/partial.toml``: the same 175 hexagons (vertices, masses, moments of
+inertia, positions and orientations of the settled state), the same container (floor at
+y = 0, walls at x = 0 and x = width; LAMMPS's walls are frictionless planes, where
+tigrain's side wall has friction), gravity, the same normal stiffness and dt = 1e-6 s.
+What LAMMPS's style cannot take or has no counterpart for: the sleeper (left out: the bed
+relaxes under gravity alone), tigrain's area-based overlap (LAMMPS's polygons are rounded
+by a radius, here 1e-7 m: each outline is offset inwards by it so that the rounded
+outline is tigrain's), Coulomb friction with a tangential spring (LAMMPS's style has a
+tangential dashpot only, ``c_t``, so its bed has no static friction: released from the
+sleeper it creeps, with some 0.01-0.1 J of kinetic energy over the timed run, where
+tigrain's stays at rest). The normal dashpot is the bed's mean ``gamma_n``. It is a
+yardstick of throughput on the same grains and neighbour lists (647 listed pairs in
+both), not the same model.
+
+LAMMPS with its BODY package, e.g. in a virtual environment of its own (the PyPI wheel,
+a generic x86-64 build; it needs MPICH's ``libmpi.so.12``)::
+
+    python3 -m venv ../lmp && ../lmp/bin/pip install lammps mpich
+    python benchmarks/lammps_reference.py --lmp ../lmp/bin/lmp \
+        --lmp-env LD_LIBRARY_PATH="$(realpath ../lmp/lib)"
+
+Each round runs LAMMPS (``--lmp``, with ``--lmp-env`` added to its environment, e.g.
+``LD_LIBRARY_PATH`` for its MPI library) for ``--steps`` steps after a 2,000-step warm-up,
+taking its own "Loop time" line, then tigrain's ``settled-175`` (the bench's
+``measure``) for the same number of steps in this process, and prints both rates and
+their ratio; the order alternates each round. Prints the median of the ratios.
+"""
+
+import argparse
+import os
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROUNDING = 5e-6  # LAMMPS's rounding radius of the polygons, m (above the deepest overlap)
+
+
+def inward_offset(poly: np.ndarray, r: float) -> np.ndarray:
+    """The vertices of convex CCW polygon ``poly`` (V, 2) moved inwards so that its edges
+    lie ``r`` inside the original ones (each vertex along its inward bisector by
+    ``r / sin(half the interior angle)``)."""
+    out = np.empty_like(poly)
+    V = len(poly)
+    for k in range(V):
+        u1 = poly[k - 1] - poly[k]
+        u2 = poly[(k + 1) % V] - poly[k]
+        u1 /= np.linalg.norm(u1)
+        u2 /= np.linalg.norm(u2)
+        half = 0.5 * np.arccos(np.clip(u1 @ u2, -1.0, 1.0))
+        bis = u1 + u2
+        out[k] = poly[k] + bis / np.linalg.norm(bis) * (r / np.sin(half))
+    return out
+
+
+def export(sim, directory: Path, steps: int) -> Path:
+    """Write the LAMMPS data file and input of scene 0 of ``sim``; returns the input."""
+    from tigrain.engine import Engine
+
+    e = sim.engine
+    q = e.read("grain_q", 0)
+    rot = e.read("grain_rot", 0)
+    mass = e.read("grain_mass", 0)
+    inertia = e.read("grain_inertia", 0)
+    radius = e.read("grain_radius", 0)
+    p = sim.params[0]
+    width, height = p[Engine.P_WIDTH], p[Engine.P_HEIGHT]
+    kn = p[Engine.P_KN]
+    m_red = 0.5 * float(np.mean(mass))
+    gamma_n = p[Engine.P_ALPHA_N] * np.sqrt(m_red * kn)
+    gamma_t = p[Engine.P_ALPHA_T] * np.sqrt(m_red * p[Engine.P_KT])
+    n = len(mass)
+    V = rot.shape[1]
+    pad = 2.0 * float(radius.max())
+    lines = [f"tigrain settled-175 bed for LAMMPS (benchmarks/lammps_reference.py)",
+             f"{n} atoms", f"{n} bodies", "1 atom types",
+             f"{-pad:.17g} {width + pad:.17g} xlo xhi",
+             f"{-pad:.17g} {height:.17g} ylo yhi", "-0.5 0.5 zlo zhi", "", "Atoms", ""]
+    for i in range(n):
+        lines.append(f"{i + 1} 1 1 {mass[i]:.17g} {q[i, 0]:.17g} {q[i, 1]:.17g} 0")
+    lines += ["", "Bodies", ""]
+    for i in range(n):
+        poly = inward_offset(rot[i].astype(float), ROUNDING)
+        lines.append(f"{i + 1} 1 {6 + 3 * V + 1}")
+        lines.append(f"{V}")
+        # space-frame inertia tensor: z the principal axis of the 2-D body
+        lines.append(f"{0.5 * inertia[i]:.17g} {0.5 * inertia[i]:.17g} {inertia[i]:.17g} 0 0 0")
+        lines += [f"{x:.17g} {y:.17g} 0" for x, y in poly]
+        lines.append(f"{2.0 * ROUNDING:.17g}")
+    (directory / "bed.data").write_text("\n".join(lines) + "\n")
+    script = f"""# written by benchmarks/lammps_reference.py
+units si
+dimension 2
+boundary f f p
+atom_style body rounded/polygon {V} {V}
+atom_modify map array
+read_data bed.data
+pair_style body/rounded/polygon {gamma_n:.17g} {gamma_t:.17g} {p[Engine.P_MU]:.17g} 1.0 {2.0 * ROUNDING:.17g}
+pair_coeff * * {kn:.17g} 0.0
+comm_modify vel yes
+neighbor {p[Engine.P_SKIN]:.17g} bin
+neigh_modify every 1 delay 0 check yes
+timestep 1.0e-6
+fix 1 all nve/body
+fix 2 all enforce2d
+fix 3 all gravity 9.81 vector 0 -1 0
+fix 4 all wall/body/polygon {kn:.17g} {gamma_n:.17g} {gamma_t:.17g} xplane 0.0 {width:.17g}
+fix 5 all wall/body/polygon {kn:.17g} {gamma_n:.17g} {gamma_t:.17g} yplane 0.0 NULL
+thermo_style custom step ke
+thermo 1000000
+run 2000
+run {steps}
+"""
+    path = directory / "in.bed"
+    path.write_text(script)
+    return path
+
+
+def run_lammps(lmp: str, script: Path, env: dict) -> tuple[float, str]:
+    """LAMMPS's steps per second of the timed run (its second "Loop time" line)."""
+    out = subprocess.run([str(Path(lmp).resolve()), "-in", script.name, "-log", "none"],
+                         cwd=script.parent, env=env, capture_output=True, text=True)
+    if out.returncode != 0:
+        raise SystemExit(f"LAMMPS failed ({out.returncode}):\n{out.stdout[-2000:]}"
+                         f"\n{out.stderr[-2000:]}")
+    loops = re.findall(r"Loop time of (\S+) on \d+ procs for (\d+) steps with (\d+) atoms",
+                       out.stdout)
+    if len(loops) < 2:
+        raise SystemExit(f"no timed loop in LAMMPS's output:\n{out.stdout[-2000:]}")
+    seconds, steps, _ = loops[-1]
+    return int(steps) / float(seconds), out.stdout
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--lmp", required=True, help="the LAMMPS executable (with the BODY package)")
+    ap.add_argument("--lmp-env", action="append", default=[], metavar="NAME=VALUE")
+    ap.add_argument("--rounds", type=int, default=6)
+    ap.add_argument("--steps", type=int, default=20000)
+    ap.add_argument("--out", help="keep the LAMMPS files and logs here")
+    args = ap.parse_args()
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from apps.bench import settled_simulation
+
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    for item in args.lmp_env:
+        name, _, value = item.partition("=")
+        env[name] = value
+    directory = Path(args.out or tempfile.mkdtemp(prefix="lammps-ref-"))
+    directory.mkdir(parents=True, exist_ok=True)
+    scene, sim = settled_simulation("assets/scenes/partial.toml", [], 1)
+    n = scene.grains.count
+    script = export(sim, directory, args.steps)
+    sim.step(2000, dt=1e-6)  # warm-up
+    ratios = []
+    for r in range(args.rounds):
+        rates = {}
+        for side in (("lammps", "tigrain") if r % 2 == 0 else ("tigrain", "lammps")):
+            if side == "lammps":
+                rates[side], log = run_lammps(args.lmp, script, env)
+                (directory / f"round{r + 1}.log").write_text(log)
+            else:
+                t0 = time.perf_counter()
+                sim.step(args.steps, dt=1e-6)
+                sim.engine.event_count.fill(0)
+                rates[side] = args.steps / (time.perf_counter() - t0)
+        ratios.append(rates["tigrain"] / rates["lammps"])
+        print(f"round {r + 1}: LAMMPS {rates['lammps']:,.0f} steps/s "
+              f"({rates['lammps'] * n / 1e6:.2f} M grain-steps/s), tigrain "
+              f"{rates['tigrain']:,.0f} steps/s ({rates['tigrain'] * n / 1e6:.2f} M), "
+              f"tigrain/LAMMPS {ratios[-1]:.2f}", flush=True)
+    print(f"median tigrain/LAMMPS over {len(ratios)} rounds: {statistics.median(ratios):.2f} "
+          f"(min {min(ratios):.2f}, max {max(ratios):.2f}); files in {directory}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
