@@ -1,7 +1,7 @@
 """LAMMPS's polygon style on the bench's settled bed, timed beside tigrain in the same hour.
 
     python benchmarks/lammps_reference.py --lmp PATH/TO/lmp [--rounds 6] [--steps 20000]
-        [--lmp-env NAME=VALUE ...] [--out DIR]
+        [--lammps-steps N] [--lmp-env NAME=VALUE ...] [--out DIR]
 
 The 3.4 M grain-steps/s target of ``settled-175`` is "about 3x what LAMMPS's polygon style
 does on the same scene" (``shared/design/platform.md``: 1.1 M). This machine's speed moves
@@ -33,10 +33,12 @@ a generic x86-64 build; it needs MPICH's ``libmpi.so.12``)::
         --lmp-env LD_LIBRARY_PATH="$(realpath ../lmp/lib)"
 
 Each round runs LAMMPS (``--lmp``, with ``--lmp-env`` added to its environment, e.g.
-``LD_LIBRARY_PATH`` for its MPI library) for ``--steps`` steps after a 2,000-step warm-up,
-taking its own "Loop time" line, then tigrain's ``settled-175`` (the bench's
-``measure``) for the same number of steps in this process, and prints both rates and
-their ratio; the order alternates each round. Prints the median of the ratios.
+``LD_LIBRARY_PATH`` for its MPI library) for ``--lammps-steps`` steps (default a quarter
+of ``--steps``: about as long as tigrain's part) after a 2,000-step warm-up, taking its
+own "Loop time" line, then tigrain's ``settled-175`` (as the bench times it) for
+``--steps`` steps in this process, and prints both rates and their ratio; the order
+alternates each round. Prints the median of the ratios. The machine's speed can change
+within a round: short rounds and many of them.
 """
 
 import argparse
@@ -154,7 +156,8 @@ def main() -> int:
     ap.add_argument("--lmp", required=True, help="the LAMMPS executable (with the BODY package)")
     ap.add_argument("--lmp-env", action="append", default=[], metavar="NAME=VALUE")
     ap.add_argument("--rounds", type=int, default=6)
-    ap.add_argument("--steps", type=int, default=20000)
+    ap.add_argument("--steps", type=int, default=20000, help="tigrain's steps a round")
+    ap.add_argument("--lammps-steps", type=int, help="LAMMPS's steps a round")
     ap.add_argument("--out", help="keep the LAMMPS files and logs here")
     args = ap.parse_args()
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -168,7 +171,7 @@ def main() -> int:
     directory.mkdir(parents=True, exist_ok=True)
     scene, sim = settled_simulation("assets/scenes/partial.toml", [], 1)
     n = scene.grains.count
-    script = export(sim, directory, args.steps)
+    script = export(sim, directory, args.lammps_steps or max(args.steps // 4, 1))
     sim.step(2000, dt=1e-6)  # warm-up
     ratios = []
     for r in range(args.rounds):
