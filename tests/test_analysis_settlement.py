@@ -304,7 +304,7 @@ def test_step_bootstrap_is_its_resamples_fitted_one_by_one():
 
 def test_step_bootstrap_blocks_change_nothing(monkeypatch):
     """The resamples are drawn and split in blocks of rows (memory bounded for many
-    runs); blocks of one, three and all rows give the same interval to the bit."""
+    runs); blocks of one, three and 499 of the 500 rows give the same interval to the bit."""
     import analysis.settlement as settlement
     acc, B = step_data(seed=6)
     whole = fit_step(acc, B, n_boot=500, seed=2)

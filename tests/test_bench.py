@@ -76,7 +76,8 @@ def test_lammps_reference_offsets_each_outline_by_its_rounding():
     import lammps_reference
 
     rng = np.random.default_rng(3)
-    for _ in range(20):
+    checked = 0
+    for _ in range(40):
         # a convex CCW hexagon: an ellipse's points at sorted random angles
         ang = np.sort(rng.uniform(0.0, 2.0 * np.pi, 6))
         a, b = rng.uniform(2e-3, 6e-3, 2)
@@ -90,3 +91,5 @@ def test_lammps_reference_offsets_each_outline_by_its_rounding():
             n_in = np.array([-e[1], e[0]]) / np.linalg.norm(e)  # inward normal (CCW)
             for end in (inner[k], inner[(k + 1) % 6]):
                 assert (end - poly[k]) @ n_in == pytest.approx(r, rel=1e-6)
+        checked += 1
+    assert checked >= 10
