@@ -152,6 +152,15 @@ def _replicate(sim, single_path: Path) -> None:
     sim._push_params()
 
 
+def timed_segment(sim, steps: int, dt: float) -> float:
+    """Steps per second of one timed segment of ``steps`` steps of ``sim``; the openings
+    buffer is emptied after it (inside the timing), so that segments never fill it."""
+    t0 = time.perf_counter()
+    sim.step(steps, dt=dt)
+    sim.engine.event_count.fill(0)
+    return steps / (time.perf_counter() - t0)
+
+
 def measure(case: str, scene_path: str, overrides: list[str], n_scenes: int, steps: int,
             repeats: int, dt: float) -> dict:
     """Time one case in this process; returns a record."""
@@ -166,12 +175,7 @@ def measure(case: str, scene_path: str, overrides: list[str], n_scenes: int, ste
             sim.params[s, Engine.P_LOAD_ON] = 1.0
             sim.params[s, Engine.P_EVENTS_ON] = 1.0
     sim.step(max(steps // 10, 1), dt=dt)  # warm-up: compile, caches
-    rates = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        sim.step(steps, dt=dt)
-        sim.engine.event_count.fill(0)
-        rates.append(steps / (time.perf_counter() - t0))
+    rates = [timed_segment(sim, steps, dt) for _ in range(repeats)]
     return {
         "case": case, "n_grains": scene.grains.count, "n_scenes": n_scenes, "dt": dt,
         "integrator": scene.solver.integrator + (f"{scene.solver.gear_values}"

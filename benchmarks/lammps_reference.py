@@ -35,7 +35,8 @@ a generic x86-64 build; it needs MPICH's ``libmpi.so.12``)::
 Each round runs LAMMPS (``--lmp``, with ``--lmp-env`` added to its environment, e.g.
 ``LD_LIBRARY_PATH`` for its MPI library) for ``--lammps-steps`` steps (default a quarter
 of ``--steps``: about as long as tigrain's part) after a 2,000-step warm-up, taking its
-own "Loop time" line, then tigrain's ``settled-175`` (as the bench times it) for
+own "Loop time" line, then tigrain's ``settled-175`` (a segment timed as the bench's,
+``apps.bench.timed_segment``) for
 ``--steps`` steps in this process, and prints both rates and their ratio; the order
 alternates each round. Prints the median of the ratios. The machine's speed can change
 within a round: short rounds and many of them.
@@ -48,7 +49,6 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -86,6 +86,8 @@ def export(sim, directory: Path, steps: int) -> Path:
     p = sim.params[0]
     width, height = p[Engine.P_WIDTH], p[Engine.P_HEIGHT]
     kn = p[Engine.P_KN]
+    g = np.array([p[Engine.P_GX], p[Engine.P_GY]])  # the scene's gravity
+    g_norm = float(np.linalg.norm(g))
     m_red = 0.5 * float(np.mean(mass))
     gamma_n = p[Engine.P_ALPHA_N] * np.sqrt(m_red * kn)
     gamma_t = p[Engine.P_ALPHA_T] * np.sqrt(m_red * p[Engine.P_KT])
@@ -123,7 +125,7 @@ neigh_modify every 1 delay 0 check yes
 timestep 1.0e-6
 fix 1 all nve/body
 fix 2 all enforce2d
-fix 3 all gravity 9.81 vector 0 -1 0
+fix 3 all gravity {g_norm:.17g} vector {g[0] / g_norm:.17g} {g[1] / g_norm:.17g} 0
 fix 4 all wall/body/polygon {kn:.17g} {gamma_n:.17g} {gamma_t:.17g} xplane 0.0 {width:.17g}
 fix 5 all wall/body/polygon {kn:.17g} {gamma_n:.17g} {gamma_t:.17g} yplane 0.0 NULL
 thermo_style custom step ke
@@ -161,7 +163,7 @@ def main() -> int:
     ap.add_argument("--out", help="keep the LAMMPS files and logs here")
     args = ap.parse_args()
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from apps.bench import settled_simulation
+    from apps.bench import settled_simulation, timed_segment
 
     env = dict(os.environ, OMP_NUM_THREADS="1")
     for item in args.lmp_env:
@@ -181,10 +183,7 @@ def main() -> int:
                 rates[side], log = run_lammps(args.lmp, script, env)
                 (directory / f"round{r + 1}.log").write_text(log)
             else:
-                t0 = time.perf_counter()
-                sim.step(args.steps, dt=1e-6)
-                sim.engine.event_count.fill(0)
-                rates[side] = args.steps / (time.perf_counter() - t0)
+                rates[side] = timed_segment(sim, args.steps, 1e-6)
         ratios.append(rates["tigrain"] / rates["lammps"])
         print(f"round {r + 1}: LAMMPS {rates['lammps']:,.0f} steps/s "
               f"({rates['lammps'] * n / 1e6:.2f} M grain-steps/s), tigrain "
