@@ -101,6 +101,22 @@ def test_random_set_values_load_or_name_their_key(key, v):
         assert exc.key in str(exc)
 
 
+@pytest.mark.parametrize("override, key", [
+    # values each key's own range admits, whose products leave the range of floats: the
+    # first two were found by the property above (a ZeroDivisionError in the stability
+    # limit's computation)
+    ("grains.density=2.2250738585072014e-308", "grains.density"),
+    ("contact.E=2.2250738585072014e-308", "contact.E"),
+    ("grains.density=1e-300", "grains.density"),
+    ("contact.c_t=1e-300", "contact.c_t"),
+    ("container.thickness=1e300", "container.thickness"),
+])
+def test_products_out_of_the_float_range_name_their_key(override, key):
+    with pytest.raises(SceneError) as exc:
+        load_scene(None, [override])
+    assert exc.value.key == key and "range of double-precision numbers" in str(exc.value)
+
+
 @pytest.mark.parametrize("args, key", [
     (["--set", "grains.count=-3"], "grains.count"),
     (["--set", "contact.muu=0.3"], "contact.muu"),

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -462,6 +463,51 @@ def critical_time_step(scene: Scene) -> float:
     return 2.0 / w * (math.sqrt(1.0 + z * z) - z)
 
 
+def _most_extreme(values: dict[str, float]) -> str:
+    """The key whose value lies furthest from 1 in magnitude (by its decimal exponent)."""
+    return max(values, key=lambda k: abs(math.log10(abs(values[k]))) if values[k] else math.inf)
+
+
+def _check_float_range(scene: Scene) -> None:
+    """The grain masses, the stiffnesses and the contact's frequency that the stability
+    limit is computed from must be positive, finite, normal numbers (not subnormal,
+    where precision is lost): each key's own range check
+    admits values (a density of 1e-308 kg/m3, a modulus of 1e308 Pa) whose products
+    under- or overflow. Raises SceneError naming the key furthest from 1 among the
+    factors of the quantity that left the range (and, with the products in range, the
+    critical time step itself, from their quotients)."""
+    from .shapes import ellipse_hexagon, polygon_properties
+
+    g, c, t = scene.grains, scene.contact, scene.container.thickness
+
+    def check(quantity: float, factors: dict[str, float], what: str) -> None:
+        if not (math.isfinite(quantity) and quantity >= sys.float_info.min):
+            key = _most_extreme(factors)
+            raise SceneError(key, factors[key], f"gives {what} = {quantity!r}, outside the "
+                             "range of double-precision numbers (from "
+                             + ", ".join(f"{k} = {v!r}" for k, v in factors.items())
+                             + "): must keep it positive, finite and above "
+                             f"{sys.float_info.min!r}")
+
+    for r1, ratio in ((g.r_min, g.r2_ratio[0]), (g.r_max, g.r2_ratio[1])):
+        area, _, polar = polygon_properties(ellipse_hexagon(r1, ratio * r1, 0.0, g.vertices))
+        mass_keys = {"grains.density": g.density, "container.thickness": t}
+        check(g.density * area * t, mass_keys, "a grain mass (kg)")
+        check(g.density * polar * t, mass_keys, "a grain's moment of inertia (kg m2)")
+    for k, c_key in ((scene.k_n, "contact.c_n"), (scene.k_t, "contact.c_t")):
+        check(k, {"contact.E": c.E, "container.thickness": t,
+                  c_key: getattr(c, c_key.split(".")[1])},
+              f"a contact stiffness (N/m, {'k_n' if c_key.endswith('n') else 'k_t'})")
+    m = g.density * polygon_properties(
+        ellipse_hexagon(g.r_min, g.r2_ratio[0] * g.r_min, 0.0, g.vertices))[0] * t
+    check(max(scene.k_n, scene.k_t) / m,
+          {"contact.E": c.E, "grains.density": g.density},
+          "the squared contact frequency k / m (1/s2)")
+    check(critical_time_step(scene), {"contact.E": c.E, "grains.density": g.density,
+                                      "container.thickness": t},
+          "the critical time step of the stiffest contact (s)")
+
+
 def validate(scene: Scene) -> None:
     """Checks that involve several keys; raises SceneError naming the first key at fault."""
     g, c, s = scene.grains, scene.container, scene.sleeper
@@ -502,6 +548,7 @@ def validate(scene: Scene) -> None:
                          "must be below protocol.max_time and static_max_time "
                          f"({pr.max_time}, {pr.static_max_time} s) for "
                          "protocol.settle_damping to act")
+    _check_float_range(scene)
     dt_crit = critical_time_step(scene)
     limit = scene.solver.dt_safety * dt_crit
     if scene.solver.dt > limit:
