@@ -1,7 +1,7 @@
 """LAMMPS's polygon style on the bench's settled bed, timed beside tigrain in the same hour.
 
     python benchmarks/lammps_reference.py --lmp PATH/TO/lmp [--rounds 6] [--steps 20000]
-        [--lammps-steps N] [--lmp-env NAME=VALUE ...] [--out DIR]
+        [--lammps-steps N] [--lmp-env NAME=VALUE ...] [--out DIR] [--together]
 
 The 3.4 M grain-steps/s target of ``settled-175`` is "about 3x what LAMMPS's polygon style
 does on the same scene" (``shared/design/platform.md``: 1.1 M). This machine's speed moves
@@ -17,7 +17,7 @@ y = 0, walls at x = 0 and x = width; LAMMPS's walls are frictionless planes, whe
 tigrain's side wall has friction), gravity, the same normal stiffness and dt = 1e-6 s.
 What LAMMPS's style cannot take or has no counterpart for: the sleeper (left out: the bed
 relaxes under gravity alone), tigrain's area-based overlap (LAMMPS's polygons are rounded
-by a radius, here 1e-7 m: each outline is offset inwards by it so that the rounded
+by a radius, here 5e-6 m: each outline is offset inwards by it so that the rounded
 outline is tigrain's), Coulomb friction with a tangential spring (LAMMPS's style has a
 tangential dashpot only, ``c_t``, so its bed has no static friction: released from the
 sleeper it creeps, with some 0.01-0.1 J of kinetic energy over the timed run, where
@@ -40,15 +40,27 @@ own "Loop time" line, then tigrain's ``settled-175`` (a segment timed as the ben
 ``--steps`` steps in this process, and prints both rates and their ratio; the order
 alternates each round. Prints the median of the ratios. The machine's speed can change
 within a round: short rounds and many of them.
+
+With ``--together`` the two codes run at the same time instead, each pinned to its own
+core (``taskset``), the cores swapped each round, as ``benchmarks/paired.py`` does for two
+checkouts: tigrain in a worker process steps the bed in segments of ``--segment`` steps
+(each timed as the bench's) while LAMMPS runs its ``--lammps-steps``; LAMMPS prints its
+step count every ``--segment`` steps and flushes it, and the segments of tigrain that lie
+wholly between LAMMPS's first and last line of the timed run (read with the same
+monotonic clock) give tigrain's rate. Both then see the same other tenants and clock over
+the same seconds; the window's length is printed beside LAMMPS's own "Loop time" as a
+check of the alignment.
 """
 
 import argparse
 import os
 import re
+import select
 import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -73,8 +85,9 @@ def inward_offset(poly: np.ndarray, r: float) -> np.ndarray:
     return out
 
 
-def export(sim, directory: Path, steps: int) -> Path:
-    """Write the LAMMPS data file and input of scene 0 of ``sim``; returns the input."""
+def export(sim, directory: Path, steps: int, thermo_every: int = 1000000) -> Path:
+    """Write the LAMMPS data file and input of scene 0 of ``sim``; returns the input.
+    The timed run prints (and flushes) its step every ``thermo_every`` steps."""
     from tigrain.engine import Engine
 
     e = sim.engine
@@ -131,6 +144,8 @@ fix 5 all wall/body/polygon {kn:.17g} {gamma_n:.17g} {gamma_t:.17g} yplane 0.0 N
 thermo_style custom step ke
 thermo 1000000
 run 2000
+thermo {thermo_every}
+thermo_modify flush yes
 run {steps}
 """
     path = directory / "in.bed"
@@ -153,15 +168,92 @@ def run_lammps(lmp: str, script: Path, env: dict) -> tuple[float, str]:
     return int(steps) / float(seconds), out.stdout
 
 
+def tigrain_worker(segment: int) -> None:
+    """``--together``'s tigrain side: the settled bed stepped in timed segments until a
+    line arrives on stdin; one line a segment, ``SEG start end steps`` (monotonic clock)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from apps.bench import settled_simulation, timed_segment
+
+    _, sim = settled_simulation("assets/scenes/partial.toml", [], 1)
+    sim.step(2000, dt=1e-6)  # warm-up
+    print("READY", flush=True)
+    while not select.select([sys.stdin], [], [], 0.0)[0]:
+        t0 = time.monotonic()
+        timed_segment(sim, segment, 1e-6)
+        print(f"SEG {t0!r} {time.monotonic()!r} {segment}", flush=True)
+
+
+def together_round(lmp: str, script: Path, env: dict, lammps_core: int, tigrain_core: int,
+                   segment: int) -> tuple[float, float, float, float, str]:
+    """One round of ``--together``: returns LAMMPS's steps/s (its "Loop time"), tigrain's
+    steps/s over its segments inside LAMMPS's timed window, the window's length, LAMMPS's
+    loop time, and LAMMPS's output."""
+    worker = subprocess.Popen(
+        ["taskset", "-c", str(tigrain_core), sys.executable, str(Path(__file__).resolve()),
+         "--tigrain-worker", "--segment", str(segment)],
+        env=dict(os.environ, TIGRAIN_THREADS="1", OMP_NUM_THREADS="1"),
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    for line in worker.stdout:  # Taichi's banner first
+        if line.strip() == "READY":
+            break
+    else:
+        raise SystemExit(f"the tigrain worker did not start (exit {worker.wait()})")
+    lmp_proc = subprocess.Popen(
+        ["taskset", "-c", str(lammps_core), str(Path(lmp).resolve()), "-in", script.name,
+         "-log", "none"], cwd=script.parent, env=env, stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True)
+    out, stamps, timed = [], [], False
+    for line in lmp_proc.stdout:  # the timed run's step lines, as they are flushed
+        now = time.monotonic()
+        out.append(line)
+        if line.startswith("Loop time"):
+            timed = True  # the warm-up's loop has ended: the next step lines are timed
+        elif timed and re.fullmatch(r"\s*\d+\s+\S+\s*", line):
+            stamps.append(now)
+    lmp_proc.wait()
+    tail, _ = worker.communicate("STOP\n")
+    text = "".join(out)
+    if lmp_proc.returncode != 0:
+        raise SystemExit(f"LAMMPS failed ({lmp_proc.returncode}):\n{text[-2000:]}")
+    loops = re.findall(r"Loop time of (\S+) on \d+ procs for (\d+) steps", text)
+    if len(loops) < 2 or len(stamps) < 2:
+        raise SystemExit(f"no timed loop in LAMMPS's output:\n{text[-2000:]}")
+    loop_s, steps = float(loops[-1][0]), int(loops[-1][1])
+    start, end = stamps[0], stamps[-1]
+    return steps / loop_s, rate_inside(tail, start, end), end - start, loop_s, text
+
+
+def rate_inside(worker_output: str, start: float, end: float) -> float:
+    """Steps per second over the worker's ``SEG`` segments that lie wholly inside
+    ``[start, end]`` (LAMMPS's timed window, the same monotonic clock)."""
+    inside = [(float(b) - float(a), int(n)) for _, a, b, n in
+              (line.split() for line in worker_output.splitlines() if line.startswith("SEG "))
+              if float(a) >= start and float(b) <= end]
+    if not inside:
+        raise SystemExit("no tigrain segment lies inside LAMMPS's timed run: use more "
+                         "--lammps-steps or a shorter --segment")
+    return sum(n for _, n in inside) / sum(t for t, _ in inside)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--lmp", required=True, help="the LAMMPS executable (with the BODY package)")
+    ap.add_argument("--lmp", help="the LAMMPS executable (with the BODY package)")
     ap.add_argument("--lmp-env", action="append", default=[], metavar="NAME=VALUE")
     ap.add_argument("--rounds", type=int, default=6)
     ap.add_argument("--steps", type=int, default=20000, help="tigrain's steps a round")
     ap.add_argument("--lammps-steps", type=int, help="LAMMPS's steps a round")
     ap.add_argument("--out", help="keep the LAMMPS files and logs here")
+    ap.add_argument("--together", action="store_true",
+                    help="run both at once, one on each core, swapped each round")
+    ap.add_argument("--segment", type=int, default=1000,
+                    help="--together: tigrain's steps a timed segment, LAMMPS's a line")
+    ap.add_argument("--tigrain-worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.tigrain_worker:
+        tigrain_worker(args.segment)
+        return 0
+    if not args.lmp:
+        ap.error("the LAMMPS executable is needed: --lmp PATH")
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from apps.bench import settled_simulation, timed_segment
 
@@ -173,9 +265,26 @@ def main() -> int:
     directory.mkdir(parents=True, exist_ok=True)
     scene, sim = settled_simulation("assets/scenes/partial.toml", [], 1)
     n = scene.grains.count
-    script = export(sim, directory, args.lammps_steps or max(args.steps // 4, 1))
-    sim.step(2000, dt=1e-6)  # warm-up
+    script = export(sim, directory, args.lammps_steps or max(args.steps // 4, 1),
+                    args.segment if args.together else 1000000)
     ratios = []
+    if args.together:
+        del sim  # the worker processes step their own copies of the bed
+        for r in range(args.rounds):
+            lammps_core, tigrain_core = (0, 1) if r % 2 == 0 else (1, 0)
+            lam, tig, window, loop_s, log = together_round(
+                args.lmp, script, env, lammps_core, tigrain_core, args.segment)
+            (directory / f"round{r + 1}.log").write_text(log)
+            ratios.append(tig / lam)
+            print(f"round {r + 1}: LAMMPS {lam:,.0f} steps/s (core {lammps_core}, "
+                  f"{lam * n / 1e6:.2f} M grain-steps/s; loop {loop_s:.2f} s, window "
+                  f"{window:.2f} s), tigrain {tig:,.0f} steps/s (core {tigrain_core}, "
+                  f"{tig * n / 1e6:.2f} M), tigrain/LAMMPS {ratios[-1]:.2f}", flush=True)
+        print(f"median tigrain/LAMMPS over {len(ratios)} rounds, run together: "
+              f"{statistics.median(ratios):.2f} (min {min(ratios):.2f}, max "
+              f"{max(ratios):.2f}); files in {directory}")
+        return 0
+    sim.step(2000, dt=1e-6)  # warm-up
     for r in range(args.rounds):
         rates = {}
         for side in (("lammps", "tigrain") if r % 2 == 0 else ("tigrain", "lammps")):

@@ -93,3 +93,18 @@ def test_lammps_reference_offsets_each_outline_by_its_rounding():
                 assert (end - poly[k]) @ n_in == pytest.approx(r, rel=1e-6)
         checked += 1
     assert checked >= 10
+
+
+def test_lammps_reference_times_tigrain_inside_the_lammps_window_only():
+    """``--together``: tigrain's rate comes from its segments lying wholly inside LAMMPS's
+    timed window; a segment that starts before or ends after it does not count."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import lammps_reference
+
+    out = "\n".join(["[Taichi] version ...", "READY",
+                     "SEG 9.5 10.5 1000",  # starts before the window
+                     "SEG 10.5 11.0 1000", "SEG 11.0 12.0 1000",  # inside: 2000 in 1.5 s
+                     "SEG 12.0 13.5 1000"])  # ends after it
+    assert lammps_reference.rate_inside(out, 10.0, 13.0) == pytest.approx(2000 / 1.5)
+    with pytest.raises(SystemExit, match="no tigrain segment"):
+        lammps_reference.rate_inside(out, 10.6, 10.9)
