@@ -62,3 +62,35 @@ def test_sources_are_read_once_a_function_and_still_located():
     line = 1 + next(k for k, s in enumerate(src) if "undefined_in_the_func" in s
                     and s.strip().startswith("return"))
     assert f'File "{__file__}", line {line}, in broken' in str(err.value)
+
+
+def test_ti_options_parse_and_name_what_is_wrong():
+    """``TIGRAIN_TI_OPTIONS``: Taichi compile options for experiments, checked before
+    ``ti.init`` (names of Taichi's compile configuration, typed values)."""
+    from tigrain.errors import TigrainError
+
+    assert runtime.ti_options("") == {}
+    assert runtime.ti_options("flatten_if=1, opt_level=3,fast_math=false") == {
+        "flatten_if": True, "opt_level": 3, "fast_math": False}
+    for text, words in (("nonsense=1", "'nonsense=1' is not name=value"),
+                        ("flatten_if", "'flatten_if' is not name=value"),
+                        ("flatten_if=2", "flatten_if takes true or false"),
+                        ("opt_level=high", "opt_level takes an integer")):
+        with pytest.raises(TigrainError, match=words):
+            runtime.ti_options(text)
+
+
+def test_ti_options_reach_taichi(tmp_path):
+    """The options are in the configuration Taichi runs with (a fresh process)."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("from tigrain import runtime; runtime.init(threads=1); import taichi as ti; "
+            "print('FLATTEN', ti.lang.impl.current_cfg().flatten_if)")
+    env = dict(os.environ, TIGRAIN_TI_OPTIONS="flatten_if=1",
+               TI_OFFLINE_CACHE_FILE_PATH=str(tmp_path))
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "FLATTEN True" in out.stdout

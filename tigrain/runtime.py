@@ -49,6 +49,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
                   default_ip=ti.i32, debug=debug, log_level=ti.WARN,
                   advanced_optimization=os.environ.get("TIGRAIN_TI_ADVANCED_OPT") == "1",
                   fast_math=os.environ.get("TIGRAIN_TI_FAST_MATH", "1") != "0")
+    kwargs.update(ti_options(os.environ.get("TIGRAIN_TI_OPTIONS", "")))
     if threads:
         kwargs["cpu_max_num_threads"] = int(threads)
     if not debug and os.environ.get("TIGRAIN_TI_SOURCE_EXCERPTS") != "1":
@@ -57,6 +58,40 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
         _source_once()
     ti.init(**kwargs)
     _state["key"] = key
+
+
+def ti_options(text: str) -> dict:
+    """Taichi compile options from ``TIGRAIN_TI_OPTIONS`` (``name=value,name=value``), for
+    experiments such as ``benchmarks/paired.py . . --new-env TIGRAIN_TI_OPTIONS=flatten_if=1``:
+    each name must be a field of Taichi's compile configuration; values are booleans
+    (``true``/``false``, ``1``/``0`` for a boolean field), integers or floats. Taichi's
+    offline cache keeps kernels compiled under other options apart (checked with
+    ``flatten_if``). A name given here overrides the engine's own setting of it
+    (``fast_math``, ``advanced_optimization``)."""
+    cfg = ti.lang.impl.default_cfg()
+    out = {}
+    for item in filter(None, (part.strip() for part in text.split(","))):
+        name, eq, value = item.partition("=")
+        if not eq or not hasattr(cfg, name) or name.startswith("_"):
+            raise TigrainError(f"TIGRAIN_TI_OPTIONS: {item!r} is not name=value with a name "
+                               "of Taichi's compile configuration (e.g. flatten_if=1)")
+        current = getattr(cfg, name)
+        if isinstance(current, bool):
+            if value.lower() not in ("1", "0", "true", "false"):
+                raise TigrainError(f"TIGRAIN_TI_OPTIONS: {name} takes true or false, not "
+                                   f"{value!r}")
+            out[name] = value.lower() in ("1", "true")
+        elif isinstance(current, (int, float)):
+            try:
+                out[name] = type(current)(value)
+            except ValueError:
+                kind = "an integer" if isinstance(current, int) else "a number"
+                raise TigrainError(f"TIGRAIN_TI_OPTIONS: {name} takes {kind}, not "
+                                   f"{value!r}") from None
+        else:
+            raise TigrainError(f"TIGRAIN_TI_OPTIONS: {name} is not a boolean or number "
+                               "option")
+    return out
 
 
 def _short_positions() -> None:
