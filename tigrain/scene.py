@@ -468,19 +468,19 @@ def _most_extreme(values: dict[str, float]) -> str:
     return max(values, key=lambda k: abs(math.log10(abs(values[k]))) if values[k] else math.inf)
 
 
-def _check_float_range(scene: Scene) -> None:
-    """The grain masses, the stiffnesses and the contact's frequency that the stability
-    limit is computed from must be positive, finite, normal numbers (not subnormal,
-    where precision is lost): each key's own range check
-    admits values (a density of 1e-308 kg/m3, a modulus of 1e308 Pa) whose products
-    under- or overflow. Raises SceneError naming the key furthest from 1 among the
-    factors of the quantity that left the range (and, with the products in range, the
-    critical time step itself, from their quotients)."""
+def _critical_step_in_range(scene: Scene) -> float:
+    """:func:`critical_time_step`, once the quantities it is computed from are checked:
+    the grain masses and moments of inertia, the stiffnesses and the contact's squared
+    frequency must be positive, finite, normal numbers (not subnormal, where precision is
+    lost). Each key's own range check admits values (a density of 1e-308 kg/m3, a
+    stiffness constant of 1e-300) whose products under- or overflow; a quantity that
+    leaves the range raises SceneError naming the key furthest from 1 among its factors.
+    So does a critical step that does (from the quotients of quantities in range)."""
     from .shapes import ellipse_hexagon, polygon_properties
 
     g, c, t = scene.grains, scene.contact, scene.container.thickness
 
-    def check(quantity: float, factors: dict[str, float], what: str) -> None:
+    def check(quantity: float, factors: dict[str, float], what: str) -> float:
         if not (math.isfinite(quantity) and quantity >= sys.float_info.min):
             key = _most_extreme(factors)
             raise SceneError(key, factors[key], f"gives {what} = {quantity!r}, outside the "
@@ -488,24 +488,24 @@ def _check_float_range(scene: Scene) -> None:
                              + ", ".join(f"{k} = {v!r}" for k, v in factors.items())
                              + "): must keep it positive, finite and above "
                              f"{sys.float_info.min!r}")
+        return quantity
 
+    mass_keys = {"grains.density": g.density, "container.thickness": t}
+    masses = []  # the lightest grain's and the heaviest's
     for r1, ratio in ((g.r_min, g.r2_ratio[0]), (g.r_max, g.r2_ratio[1])):
         area, _, polar = polygon_properties(ellipse_hexagon(r1, ratio * r1, 0.0, g.vertices))
-        mass_keys = {"grains.density": g.density, "container.thickness": t}
-        check(g.density * area * t, mass_keys, "a grain mass (kg)")
+        masses.append(check(g.density * area * t, mass_keys, "a grain mass (kg)"))
         check(g.density * polar * t, mass_keys, "a grain's moment of inertia (kg m2)")
     for k, c_key in ((scene.k_n, "contact.c_n"), (scene.k_t, "contact.c_t")):
         check(k, {"contact.E": c.E, "container.thickness": t,
                   c_key: getattr(c, c_key.split(".")[1])},
               f"a contact stiffness (N/m, {'k_n' if c_key.endswith('n') else 'k_t'})")
-    m = g.density * polygon_properties(
-        ellipse_hexagon(g.r_min, g.r2_ratio[0] * g.r_min, 0.0, g.vertices))[0] * t
-    check(max(scene.k_n, scene.k_t) / m,
+    check(max(scene.k_n, scene.k_t) / masses[0],
           {"contact.E": c.E, "grains.density": g.density},
           "the squared contact frequency k / m (1/s2)")
-    check(critical_time_step(scene), {"contact.E": c.E, "grains.density": g.density,
-                                      "container.thickness": t},
-          "the critical time step of the stiffest contact (s)")
+    return check(critical_time_step(scene), {"contact.E": c.E, "grains.density": g.density,
+                                             "container.thickness": t},
+                 "the critical time step of the stiffest contact (s)")
 
 
 def validate(scene: Scene) -> None:
@@ -548,8 +548,7 @@ def validate(scene: Scene) -> None:
                          "must be below protocol.max_time and static_max_time "
                          f"({pr.max_time}, {pr.static_max_time} s) for "
                          "protocol.settle_damping to act")
-    _check_float_range(scene)
-    dt_crit = critical_time_step(scene)
+    dt_crit = _critical_step_in_range(scene)
     limit = scene.solver.dt_safety * dt_crit
     if scene.solver.dt > limit:
         raise SceneError("solver.dt", scene.solver.dt,
