@@ -2,12 +2,14 @@
 
 Each recording is made once per test session (``tigrain run`` on ``assets/scenes/quick.toml``
 in a subprocess, ~15-25 s) into one folder of the session's temporary directory, and reused
-by every module that asks for it with the same arguments. Set ``TIGRAIN_TEST_RECORDINGS`` to
-a folder to keep them between sessions (see :func:`folder`).
+by every module that asks for it with the same arguments, in whichever of pytest-xdist's
+worker processes it runs (the first to ask makes it, under a file lock). Set
+``TIGRAIN_TEST_RECORDINGS`` to a folder to keep them between sessions (see :func:`folder`).
 """
 
 from __future__ import annotations
 
+import fcntl
 import os
 import subprocess
 import sys
@@ -34,14 +36,18 @@ _cache: dict[tuple[str, tuple[str, ...]], Path] = {}
 
 
 def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The folder holding the recordings (only ``*.rrd`` and their ``.args`` notes go there).
+    """The folder holding the recordings (only ``*.rrd``, their ``.args`` notes and ``.lock`` files go there).
 
-    By default a folder of the session's temporary directory. ``TIGRAIN_TEST_RECORDINGS``
+    By default a folder of the session's temporary directory (under pytest-xdist the one
+    that holds the workers' own, so that the workers share it). ``TIGRAIN_TEST_RECORDINGS``
     names a folder kept between sessions instead: a recording made there earlier with the
     same arguments is reused (delete the folder after changing the engine).
     """
     kept = os.environ.get("TIGRAIN_TEST_RECORDINGS")
-    path = Path(kept) if kept else tmp_path_factory.getbasetemp() / "quick_recordings"
+    base = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = base.parent  # the session's folder; base is this worker's (popen-gwN)
+    path = Path(kept) if kept else base / "quick_recordings"
     path.mkdir(parents=True, exist_ok=True)
     return path
 
@@ -52,6 +58,15 @@ def recording(tmp_path_factory: pytest.TempPathFactory, name: str, args: tuple[s
     if key in _cache and _cache[key].exists():
         return _cache[key]
     path = folder(tmp_path_factory) / f"{name}.rrd"
+    with open(path.with_suffix(".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # another worker may be making it
+        _make(path, args)
+    _cache[key] = path
+    return path
+
+
+def _make(path: Path, args: tuple[str, ...]) -> None:
+    """Make the recording ``path`` unless it is there with the same arguments."""
     note = path.with_suffix(".args")
     wanted = " ".join(args)
     if not (path.exists() and note.exists() and note.read_text() == wanted):
@@ -62,8 +77,6 @@ def recording(tmp_path_factory: pytest.TempPathFactory, name: str, args: tuple[s
             path.unlink(missing_ok=True)
             pytest.fail(f"`{' '.join(cmd[2:])}` failed ({proc.returncode}):\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}")
         note.write_text(wanted)
-    _cache[key] = path
-    return path
 
 
 def bare_recording(path: Path, application_id: str = "tigrain", recording_id: str = "bare") -> Path:
