@@ -9,13 +9,14 @@ worker processes it runs (the first to ask makes it, under a file lock). Set
 
 from __future__ import annotations
 
-import fcntl
 import os
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+from tigrain.locks import locked
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = "assets/scenes/quick.toml"
@@ -58,8 +59,7 @@ def recording(tmp_path_factory: pytest.TempPathFactory, name: str, args: tuple[s
     if key in _cache and _cache[key].exists():
         return _cache[key]
     path = folder(tmp_path_factory) / f"{name}.rrd"
-    with open(path.with_suffix(".lock"), "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)  # another worker may be making it
+    with locked(path.with_suffix(".lock")):  # another worker may be making it
         _make(path, args)
     _cache[key] = path
     return path

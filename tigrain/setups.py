@@ -19,7 +19,6 @@ one that makes it (a file lock) rather than make it twice.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import os
@@ -32,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from . import __version__
+from .locks import locked
 from .scene import Scene, scene_to_flat
 from .simulation import Observer, Simulation
 
@@ -94,26 +94,6 @@ class _Tape(Observer):
                                                             samples.items()})))
 
 
-@contextlib.contextmanager
-def _locked(path: Path):
-    """An exclusive lock on ``path`` (fcntl where there is one; nothing elsewhere)."""
-    try:
-        import fcntl
-    except ImportError:  # not POSIX: a second run may make the same set-up again
-        yield
-        return
-    with open(path, "a+b") as fh:
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX)
-        except OSError:  # a file system without locks (some network mounts): go on unlocked
-            yield
-            return
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
-
-
 def _say(text: str, progress: bool) -> None:
     if progress:
         print(f"[set-up] {text}", file=sys.stderr, flush=True)
@@ -137,7 +117,7 @@ def shared_setup(sim: Simulation, folder: str | os.PathLike[str],
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     path = setup_path(folder, scene)
-    with _locked(path.with_suffix(".lock")):
+    with locked(path.with_suffix(".lock")):
         stored = _read(path)
         if stored is not None:
             _restore(sim, stored)
