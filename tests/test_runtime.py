@@ -94,3 +94,63 @@ def test_ti_options_reach_taichi(tmp_path):
                          text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
     assert "FLATTEN True" in out.stdout
+
+
+def test_a_stale_taichi_cache_lock_is_removed_and_a_fresh_one_kept(tmp_path, capsys):
+    """Taichi's offline-cache lock left by a killed process would make every later process
+    compile every kernel afresh; one older than the limit is removed (and said), one that
+    a live process may hold is left alone, and no lock means nothing done."""
+    import os
+    import time
+
+    lock = tmp_path / runtime.CACHE_LOCK_NAME
+    assert runtime.clear_stale_cache_lock(tmp_path) is None
+    lock.touch()
+    assert runtime.clear_stale_cache_lock(tmp_path) is None  # fresh: a process holds it
+    assert lock.exists() and capsys.readouterr().err == ""
+    old = time.time() - runtime.STALE_CACHE_LOCK_S - 60
+    os.utime(lock, (old, old))
+    assert runtime.clear_stale_cache_lock(tmp_path, max_age_s=1e9) is None
+    assert lock.exists()
+    assert runtime.clear_stale_cache_lock(tmp_path) == lock
+    assert not lock.exists()
+    err = capsys.readouterr().err
+    assert str(lock) in err and "11 min ago" in err
+
+
+def test_init_removes_a_stale_lock_and_taichi_then_uses_its_cache(tmp_path):
+    """In a fresh process, runtime.init clears the stale lock of the cache folder Taichi
+    is told to use (TI_OFFLINE_CACHE_FILE_PATH), so Taichi takes its lock without a
+    warning; with the offline cache off the lock is not touched."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    lock = cache / runtime.CACHE_LOCK_NAME
+    script = tmp_path / "one_kernel.py"  # a file: Taichi reads a kernel's source
+    script.write_text("from tigrain import runtime\nruntime.init(threads=1)\n"
+                      "import taichi as ti\nx = ti.field(ti.f64, 4)\n\n\n"
+                      "@ti.kernel\ndef k():\n    for i in x:\n        x[i] = i\n\n\n"
+                      "k()\nprint('SUM', x.to_numpy().sum())\n")
+
+    def run(**extra):
+        env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(cache), **extra)
+        out = subprocess.run([sys.executable, str(script)], env=env, capture_output=True,
+                             text=True, timeout=120)
+        assert out.returncode == 0, out.stderr[-2000:]
+        assert "SUM 6.0" in out.stdout
+        return out.stderr
+
+    old = time.time() - 2 * runtime.STALE_CACHE_LOCK_S
+    lock.touch()
+    os.utime(lock, (old, old))
+    err = run(TI_OFFLINE_CACHE="0")
+    assert lock.exists() and "removed Taichi's offline-cache lock" not in err
+    err = run()
+    assert "removed Taichi's offline-cache lock" in err and str(lock) in err
+    assert "Lock" not in err.replace("offline-cache lock", "")  # Taichi's own warning
+    assert not lock.exists()  # Taichi took it and released it
+    assert any(cache.glob("*.tic"))  # and wrote its cache there

@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import os
+import sys
+import time
+from pathlib import Path
 
 import taichi as ti
 
 from .errors import TigrainError
+from .locks import locked
 
 _state: dict = {}
 
@@ -56,8 +60,67 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
         _short_positions()
     if os.environ.get("TIGRAIN_TI_SOURCE_CACHE") != "0":
         _source_once()
+    if _offline_cache_on(kwargs):
+        clear_stale_cache_lock(_offline_cache_dir(kwargs))
     ti.init(**kwargs)
     _state["key"] = key
+
+
+# Taichi's offline cache (compiled kernels, reused by later processes) guards its index
+# with a lock file made with O_EXCL and removed when done (taichi/util/lock.h): a process
+# that finds it tries five times 50 ms apart, then goes on without the cache. A process
+# killed while holding it (the lock is held while a process reads the index at its first
+# compile and while it writes the index at exit) leaves it behind, and every later process
+# then compiles every kernel afresh (10-11 s more a process for the bench's engine here)
+# and prints three "Lock ... failed" warnings. Taichi holds it for well under a second, so
+# one older than this is left by a process that is gone.
+STALE_CACHE_LOCK_S = 600.0
+CACHE_LOCK_NAME = "ticache.lock"  # Taichi's name for it, inside the cache folder
+
+
+def _offline_cache_on(kwargs: dict) -> bool:
+    """Whether ti.init will use the offline cache: its argument, else TI_OFFLINE_CACHE,
+    else on (ti.init's default)."""
+    if "offline_cache" in kwargs:
+        return bool(kwargs["offline_cache"])
+    env = os.environ.get("TI_OFFLINE_CACHE", "").strip()
+    return env != "0" if env else True
+
+
+def _offline_cache_dir(kwargs: dict) -> Path:
+    """The folder Taichi will keep its offline cache in: the ti.init argument, else
+    TI_OFFLINE_CACHE_FILE_PATH, else Taichi's default (as ti.init itself resolves it)."""
+    path = (kwargs.get("offline_cache_file_path")
+            or os.environ.get("TI_OFFLINE_CACHE_FILE_PATH")
+            or ti.lang.impl.default_cfg().offline_cache_file_path)
+    return Path(path)
+
+
+def clear_stale_cache_lock(cache_dir: Path,
+                           max_age_s: float = STALE_CACHE_LOCK_S) -> Path | None:
+    """Remove Taichi's offline-cache lock in ``cache_dir`` if it is older than
+    ``max_age_s`` (left by a process that ended while holding it), saying so on stderr;
+    return the removed path, else None. Checked and removed under tigrain's own lock, so
+    that two tigrain processes starting together do not both act on it."""
+    lock = Path(cache_dir) / CACHE_LOCK_NAME
+    if not lock.exists():  # the common case: no file made, nothing locked
+        return None
+    try:
+        with locked(Path(cache_dir) / "tigrain-stale-lock.lock"):
+            age = time.time() - lock.stat().st_mtime
+            if age <= max_age_s:
+                return None
+            lock.unlink()
+    except FileNotFoundError:  # another process removed it, or Taichi released it
+        return None
+    except OSError as err:  # a read-only cache: Taichi will say what it says
+        print(f"tigrain: could not remove a stale Taichi cache lock {lock}: {err}",
+              file=sys.stderr)
+        return None
+    print(f"tigrain: removed Taichi's offline-cache lock {lock}, left {age / 60:.0f} min "
+          "ago by a process that ended while holding it (without this, every kernel is "
+          "compiled afresh)", file=sys.stderr)
+    return lock
 
 
 def ti_options(text: str) -> dict:
