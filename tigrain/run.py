@@ -294,7 +294,7 @@ class ProgressObserver(Observer):
         self.every_s = every_s
         self.bar = None
         self.phase = None
-        self.last_line = 0.0
+        self.last_line = None  # the perf_counter of the last plain line; None: say at once
         self.t0 = wallclock.perf_counter()
 
     def on_progress(self, done, total, info):
@@ -303,7 +303,7 @@ class ProgressObserver(Observer):
             self._close_bar()
             self.phase = phase
             self.t0 = wallclock.perf_counter()
-            self.last_line = 0.0  # a new phase says so at once
+            self.last_line = None  # a new phase says so at once
             if self.tty and phase == "loading":
                 from tqdm import tqdm
 
@@ -317,7 +317,8 @@ class ProgressObserver(Observer):
             self.bar.refresh()
             return
         now = wallclock.perf_counter()
-        if now - self.last_line >= self.every_s or done >= total:
+        if (self.last_line is None or now - self.last_line >= self.every_s
+                or done >= total):
             self.last_line = now
             elapsed = now - self.t0
             if phase == "loading":
