@@ -43,7 +43,7 @@ _LIST_COMPONENT_TYPE = "tigrain.List"
 _NONE_KEYS = "tigrain.none_keys"
 _ROW_ID = "rerun.controls.RowId"
 _PROPERTIES = "/__properties"
-_RESERVED_PROPERTIES = ("scene", "tigrain_version", "schema_version", "stop_reason", "ok")
+_RESERVED_PROPERTIES = ("scene", "tigrain_version", "schema_version", "stop_reason", "ok", "provenance")
 _SCALARS = "Scalars:scalars"
 
 # Entities whose data is float32 drawing only; read on demand, not by load_run.
@@ -337,6 +337,10 @@ class Run:
         Text of the resolved scene file.
     schema_version, tigrain_version:
         From the properties.
+    provenance:
+        What made the run (``git_commit``, ``git_modified``, the libraries' versions, the
+        machine, ``arch``; docs/recording.md), a dict; empty for recordings written before
+        it was recorded.
     stop_reason:
         Why the run stopped (``"completed"``, ``"interrupted (KeyboardInterrupt)"``,
         ``"terminated by SIGTERM"``, ``"error: ..."``), or None if it never closed (killed).
@@ -366,6 +370,8 @@ class Run:
         self.properties, self.scene = _read_properties(self._statics)
         self.schema_version = _check_identity(path, self.application_id, self.properties)
         self.tigrain_version: str | None = self.properties.get("tigrain_version")
+        prov = self.properties.get("provenance")
+        self.provenance: dict[str, Any] = dict(prov) if isinstance(prov, dict) else {}
         self.stop_reason: str | None = self.properties.get("stop_reason")
         self.ok: bool = bool(self.properties.get("ok", False)) and self.stop_reason is not None
         scene_static = self._static_values("/scene", missing_ok=True, raw=True)
@@ -700,8 +706,9 @@ def _column(values: list[Any]) -> pa.Array:
 def load_runs(paths_or_folder: str | os.PathLike[str] | Iterable[str | os.PathLike[str]]) -> pa.Table:
     """One row per run: ``path``, ``recording_id``, ``application_id``, ``schema_version``,
     ``tigrain_version``, ``stop_reason``, ``ok``, ``truncated``, then every scene parameter as its
-    own column (its dotted key) and every summary property (its name; prefixed ``property.``
-    if it collides with a scene key).
+    own column (its dotted key), every summary property (its name; prefixed ``property.``
+    if it collides with a scene key) and the provenance (``provenance.git_commit``, ...;
+    null for recordings without it).
 
     ``paths_or_folder`` is a folder (all ``*.rrd`` in it, sorted by name), one file, or an
     iterable of files. Runs missing a parameter get a null there. Only static data is read.
@@ -710,6 +717,7 @@ def load_runs(paths_or_folder: str | os.PathLike[str] | Iterable[str | os.PathLi
     rows: list[dict[str, Any]] = []
     scene_keys: dict[str, None] = {}
     summary_keys: dict[str, None] = {}
+    prov_keys: dict[str, None] = {}
     for p in _run_paths(paths_or_folder):
         run = Run(p, static_only=True)
         row: dict[str, Any] = {
@@ -729,9 +737,13 @@ def load_runs(paths_or_folder: str | os.PathLike[str] | Iterable[str | os.PathLi
             name = ("property." + k) if (k in fixed or k in run.scene) else k
             summary_keys.setdefault(name, None)
             row[name] = v
+        for k, v in run.provenance.items():
+            prov_keys.setdefault("provenance." + k, None)
+            row["provenance." + k] = v
         rows.append(row)
     names = fixed + [("scene." + k) if k in fixed else k for k in scene_keys]
     names += [k for k in summary_keys if k not in names]
+    names += [k for k in prov_keys if k not in names]
     return pa.table({name: _column([r.get(name) for r in rows]) for name in names})
 
 

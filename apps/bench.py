@@ -359,6 +359,11 @@ def main(args: argparse.Namespace) -> int:
                           f"{rec['grain_steps_per_s_max'] / 1e6:.2f}); "
                           f"{rec['steps_per_s']:,.0f} steps/s a scene, "
                           f"rss {rec['peak_rss_mb']:.0f} MB", flush=True)
+    from tigrain.provenance import source_commit
+
+    commit, modified = source_commit()  # the code measured, with each record
+    for rec in records:
+        rec.update(git_commit=commit, git_modified=modified)
     if args.json:
         print(json.dumps(records, indent=1))
     return 0

@@ -147,5 +147,9 @@ def print_summary(result) -> None:
                   f"(cycle 1 -> {len(h)}); {result.openings} openings")
     print(f"time taken       {w.get('total', math.nan):.1f} s (set-up {w.get('setup', 0):.1f} s,"
           f" loading {w.get('loading', 0):.1f} s)")
+    if result.provenance:
+        from tigrain.provenance import describe
+
+        print(f"code             {describe(result.provenance)}")
     if result.out:
         print(f"recording        {result.out}")

@@ -37,6 +37,9 @@ def test_settled_case_record(tmp_path):
     assert rec["grain_steps_per_s_min"] <= rec["grain_steps_per_s"] <= rec[
         "grain_steps_per_s_max"]
     assert rec["peak_rss_mb"] > 10
+    from tigrain.provenance import source_commit
+
+    assert (rec["git_commit"], rec["git_modified"]) == source_commit()  # the code measured
 
 
 def test_speed_error_record_of_the_defaults(tmp_path):

@@ -114,3 +114,13 @@ def test_field_maps(run):
     # the bottom rows are packed, the fraction is a fraction
     assert 0.4 < float(np.mean(phi[0])) < 0.95 and np.all((phi >= 0) & (phi <= 1))
     assert 1.0 < float(np.nanmean(z[0])) < 6.0
+
+
+def test_provenance_of_the_run(run):
+    """The run says what made it: this checkout's commit, the backend it ran on."""
+    from tigrain.provenance import source_commit
+
+    prov = run.provenance
+    assert prov["arch"] == "x64" and prov["tigrain_version"] == run.tigrain_version
+    assert (prov["git_commit"], prov["git_modified"]) == source_commit()
+    assert prov["taichi"].startswith("1.7") and prov["python"].count(".") == 2

@@ -370,6 +370,10 @@ def test_quick_preset_on_two_workers_then_resume(tmp_path, capsys):
                and float(r["wall_time_s"]) > 0 for r in rows)
     assert all(r["setup_damped"] == "False" for r in rows)  # off: the scene asks for none
     assert all(r["granger_error"] for r in rows)  # 3 cycles: too few, and the row says why
+    from tigrain.provenance import source_commit
+
+    commit, modified = source_commit()  # the code that made the runs, in every row
+    assert all((r["git_commit"], r["git_modified"]) == (commit, str(modified)) for r in rows)
     import pyarrow.parquet as pq
 
     assert pq.read_table(out / "sweep.parquet").column("run_id").to_pylist() == ids

@@ -91,6 +91,7 @@ PROPERTY_VERSION = "tigrain_version"
 PROPERTY_SCHEMA = "schema_version"
 PROPERTY_STOP_REASON = "stop_reason"
 PROPERTY_OK = "ok"
+PROPERTY_PROVENANCE = "provenance"
 
 #: Stop reason written when the interpreter exits with the recording still open.
 EXIT_WITHOUT_CLOSE_REASON = "process exited without closing the recording"
@@ -477,6 +478,10 @@ class Recorder:
         tigrain package version (property ``tigrain_version``).
     schema_version:
         Recording schema version (property ``schema_version``).
+    provenance:
+        What made the run (property ``provenance``: the code's commit, library versions,
+        machine; :func:`tigrain.provenance.provenance`), flat typed values; None: not
+        written.
     recording_id:
         Given (e.g. a resumed run) or a new uuid4 string.
     spawn:
@@ -517,6 +522,7 @@ class Recorder:
         connect: str | None = None,
         flush_interval_s: float = 2.0,
         append_after: int | None = None,
+        provenance: Mapping[str, Any] | None = None,
     ):
         self.path = check_output_path(path) if append_after is None else check_append_path(path, append_after)
         if spawn and connect:
@@ -530,6 +536,8 @@ class Recorder:
         self.recording_id = str(recording_id) if recording_id is not None else str(uuid.uuid4())
         self.schema_version = int(schema_version)
         self.version = str(version)
+        self.provenance = dict(provenance) if provenance is not None else None
+        prov_values = typed_values(self.provenance) if self.provenance is not None else None
         self.flush_interval_s = float(flush_interval_s)
         self.start_time_ns = _time.time_ns()  # recording.start_time (kept by a continued run)
 
@@ -584,6 +592,8 @@ class Recorder:
         self._send_property(PROPERTY_SCENE, scene_values)
         self._send_property(PROPERTY_VERSION, typed_values({"value": self.version}))
         self._send_property(PROPERTY_SCHEMA, typed_values({"value": self.schema_version}))
+        if prov_values is not None:
+            self._send_property(PROPERTY_PROVENANCE, prov_values)
         self._log_static(
             PATH_SCENE,
             rr.TextDocument(scene_toml, media_type=rr.MediaType.TEXT),
@@ -1032,11 +1042,22 @@ class Recorder:
                 rec.log(PATH_LOG, rr.TextLog(str(text), level=str(level)), strict=True)
             self._maybe_flush()
 
+    def set_provenance(self, provenance: Mapping[str, Any]) -> None:
+        """Write the property ``provenance`` again, e.g. once the Taichi backend in use is
+        known (a static property: the last write is the one read)."""
+        with self._lock:
+            self._check_open()
+            values = typed_values(dict(provenance))
+            self.provenance = dict(provenance)
+            self._send_property(PROPERTY_PROVENANCE, values)
+            self._maybe_flush()
+
     def set_property(self, name: str, value: Any) -> None:
         """Add a run summary property ``name`` (component ``value``), e.g. final settlement, m."""
         with self._lock:
             self._check_open()
-            if name in (PROPERTY_SCENE, PROPERTY_VERSION, PROPERTY_SCHEMA, PROPERTY_STOP_REASON, PROPERTY_OK):
+            if name in (PROPERTY_SCENE, PROPERTY_VERSION, PROPERTY_SCHEMA, PROPERTY_STOP_REASON, PROPERTY_OK,
+                        PROPERTY_PROVENANCE):
                 raise RecordingError(f"set_property: '{name}' is reserved by the recorder")
             self._send_property(name, typed_values({"value": value}))
             self._maybe_flush()

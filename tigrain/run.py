@@ -33,7 +33,9 @@ from analysis.fields import MapGrid, default_cell
 from . import SCHEMA_VERSION, __version__
 from .energy import CHANNELS as BALANCE_CHANNELS
 from .energy import balance_error
+from . import runtime
 from .errors import RecordingError, TigrainError
+from .provenance import provenance
 from .scene import Scene, scene_from_dict, scene_to_flat, scene_to_toml
 from .simulation import Observer, Simulation, Snapshot, read_checkpoint
 
@@ -373,6 +375,7 @@ class RunResult:
     openings: int = 0
     wall_time: dict = field(default_factory=dict)
     stop_reason: str = "completed"
+    provenance: dict = field(default_factory=dict)  # what made it (tigrain.provenance)
 
 
 class _Collector(Observer):
@@ -542,6 +545,7 @@ def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,
     extra, arrays = resume if resume is not None else ({}, {})
     wall_before = float(extra.get("wall_time_s", 0.0))
     outs = [None if o is None else Path(o) for o in outs]
+    prov = provenance(runtime.arch_in_use() if runtime.initialised() else "")
     try:
         for k, (sc, out) in enumerate(zip(scenes, outs)):
             if out is None:
@@ -551,7 +555,7 @@ def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,
                                      f"'{checkpoint_path(out)}' is a folder")
             common = dict(scene=scene_to_flat(sc), scene_toml=scene_to_toml(sc),
                           version=__version__, schema_version=SCHEMA_VERSION, spawn=spawn,
-                          connect=connect)
+                          connect=connect, provenance=prov)
             if resume is None:
                 recorders[k] = Recorder(out, **common)
                 checkpoint_path(out).unlink(missing_ok=True)  # an earlier run's: not this file's
@@ -575,7 +579,7 @@ def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,
         collectors[0].openings = int(extra.get("openings", 0))
     prog = ProgressObserver() if progress else None
     rec_obs: list = [None] * S
-    results = [RunResult(scene=sc, out=out) for sc, out in zip(scenes, outs)]
+    results = [RunResult(scene=sc, out=out, provenance=prov) for sc, out in zip(scenes, outs)]
     n_cycles = scene.load.cycles if cycles is None else cycles
 
     def save_checkpoint(c: int) -> None:
@@ -602,6 +606,11 @@ def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,
 
     try:
         sim = Simulation(scenes)
+        if not prov["arch"]:  # the backend is known once the engine is built
+            prov["arch"] = runtime.arch_in_use()
+            for k, recorder in enumerate(recorders):
+                if recorder is not None:
+                    recorder.set_provenance(prov)
         if resume is not None:
             sim.load_checkpoint(checkpoint_path(outs[0]))
         for k, recorder in enumerate(recorders):

@@ -424,11 +424,15 @@ SUMMARY_COLUMNS = (
 )
 #: Columns of every row besides the swept values (which come after ``run_id``).
 ROW_COLUMNS = ("run_id", "status", "error", "path", *SUMMARY_COLUMNS, "setup_damped",
-               "wall_time_s")
+               "wall_time_s", "git_commit", "git_modified")
+#: The provenance keys (``tigrain.provenance``) copied into each row: the code that made it.
+PROVENANCE_COLUMNS = ("git_commit", "git_modified")
 
 
 def readings(run) -> dict[str, Any]:
-    """The table readings of a recording read back: :data:`SUMMARY_COLUMNS` and ``wall_time_s``.
+    """The table readings of a recording read back: :data:`SUMMARY_COLUMNS`, ``wall_time_s``
+    and the code that made it (:data:`PROVENANCE_COLUMNS`; None for recordings that do not
+    say).
 
     A failure of the fits leaves None and says why in ``readings_error``.
     """
@@ -445,6 +449,7 @@ def readings(run) -> dict[str, Any]:
     out["setup_damped"] = setup_damped(run.properties)
     wall = run.properties.get("wall_time_s")
     out["wall_time_s"] = None if wall is None else float(wall)
+    out.update({k: run.provenance.get(k) for k in PROVENANCE_COLUMNS})
     return out
 
 
@@ -475,6 +480,7 @@ def result_row(spec: RunSpec, status: str, values: Mapping[str, Any] | None = No
     wall = values.get("wall_time_s")
     wall = wall_time_s if wall is None else wall
     row["wall_time_s"] = None if wall is None else float(wall)
+    row.update({k: values.get(k) for k in PROVENANCE_COLUMNS})
     return row
 
 
