@@ -18,8 +18,8 @@ from pathlib import Path
 
 from . import __version__
 
-#: The environment variables of ``tigrain.runtime`` that change the compiled kernels (and so
-#: may change the bits of a result); recorded when set.
+#: The environment variables of ``tigrain.runtime`` that change how the kernels are compiled
+#: (and so may change the bits of a result) or how many threads run them; recorded when set.
 KERNEL_ENV = ("TIGRAIN_TI_FAST_MATH", "TIGRAIN_TI_ADVANCED_OPT", "TIGRAIN_TI_OPTIONS",
               "TIGRAIN_THREADS")
 
