@@ -24,7 +24,10 @@ worker processes (one thread each) and as two batched scenes in one engine (two 
 ``--workers`` and ``--mode`` choose others (``benchmarks/gpu.sh``: 1,024 batched scenes on
 a GPU).
 Every figure is the median of ``--repeats`` timed segments of ``--steps`` steps, with the
-min and max beside it. The settled bed is deposited once and cached as a checkpoint
+min and max beside it, and with the machine's state over them: the share of CPU time its
+hypervisor gave other guests (``steal_percent``) and the load average at their start
+(``load_average``). Each record names the code measured (``git_commit``,
+``git_modified``). The settled bed is deposited once and cached as a checkpoint
 (``$TIGRAIN_CACHE``, default ``~/.cache/tigrain``).
 """
 
@@ -161,6 +164,38 @@ def timed_segment(sim, steps: int, dt: float) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+def _cpu_ticks() -> tuple[int, int] | None:
+    """(steal, total) clock ticks of all CPUs so far (``/proc/stat``), None off Linux."""
+    try:
+        with open("/proc/stat") as fh:
+            fields = fh.readline().split()
+    except OSError:
+        return None
+    if not fields or fields[0] != "cpu":
+        return None
+    ticks = [int(v) for v in fields[1:9]]  # user nice system idle iowait irq softirq steal
+    return ticks[7], sum(ticks)
+
+
+def machine_noise(before: tuple[int, int] | None, load: float | None) -> dict:
+    """The machine's state over a timed stretch that began at ``before``
+    (:func:`_cpu_ticks`): the share of CPU time the hypervisor gave to other guests
+    (``steal_percent``, all CPUs) and the 1-minute load average at its start; None where
+    the system does not say. On a shared machine these tell a slow hour from slow code."""
+    after = _cpu_ticks()
+    steal = None
+    if before is not None and after is not None and after[1] > before[1]:
+        steal = 100.0 * (after[0] - before[0]) / (after[1] - before[1])
+    return {"steal_percent": steal, "load_average": load}
+
+
+def _noise_text(rec: dict) -> str:
+    steal, load = rec.get("steal_percent"), rec.get("load_average")
+    parts = ([f"steal {steal:.1f} %"] if steal is not None else []) + (
+        [f"load {load:.2f}"] if load is not None else [])
+    return f" ({', '.join(parts)})" if parts else ""
+
+
 def measure(case: str, scene_path: str, overrides: list[str], n_scenes: int, steps: int,
             repeats: int, dt: float) -> dict:
     """Time one case in this process; returns a record."""
@@ -175,7 +210,10 @@ def measure(case: str, scene_path: str, overrides: list[str], n_scenes: int, ste
             sim.params[s, Engine.P_LOAD_ON] = 1.0
             sim.params[s, Engine.P_EVENTS_ON] = 1.0
     sim.step(max(steps // 10, 1), dt=dt)  # warm-up: compile, caches
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    ticks = _cpu_ticks()
     rates = [timed_segment(sim, steps, dt) for _ in range(repeats)]
+    noise = machine_noise(ticks, load)
     return {
         "case": case, "n_grains": scene.grains.count, "n_scenes": n_scenes, "dt": dt,
         "integrator": scene.solver.integrator + (f"{scene.solver.gear_values}"
@@ -186,6 +224,7 @@ def measure(case: str, scene_path: str, overrides: list[str], n_scenes: int, ste
         "steps_per_s_max": max(rates),
         "arch": runtime.arch_in_use(),
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        **noise,
     }
 
 
@@ -358,7 +397,7 @@ def main(args: argparse.Namespace) -> int:
                           f"(min {rec['grain_steps_per_s_min'] / 1e6:.2f}, max "
                           f"{rec['grain_steps_per_s_max'] / 1e6:.2f}); "
                           f"{rec['steps_per_s']:,.0f} steps/s a scene, "
-                          f"rss {rec['peak_rss_mb']:.0f} MB", flush=True)
+                          f"rss {rec['peak_rss_mb']:.0f} MB{_noise_text(rec)}", flush=True)
     from tigrain.provenance import source_commit
 
     commit, modified = source_commit()  # the code measured, with each record

@@ -40,6 +40,8 @@ def test_settled_case_record(tmp_path):
     from tigrain.provenance import source_commit
 
     assert (rec["git_commit"], rec["git_modified"]) == source_commit()  # the code measured
+    # the machine's noise over the timed segments (Linux: /proc/stat, the load average)
+    assert 0.0 <= rec["steal_percent"] <= 100.0 and rec["load_average"] >= 0.0
 
 
 def test_speed_error_record_of_the_defaults(tmp_path):
