@@ -143,8 +143,10 @@ def print_summary(result) -> None:
               f"the peak |a|; max {result.cycle_peak_acc.max():.3g} g); load-frequency "
               f"amplitude {np.median(result.cycle_acc_amplitude):.3g} g")
         if z[0] > 0:
-            print(f"contact loss     {100 * (z[0] - z[-1]) / z[0]:.3g} % of permanent contacts "
-                  f"(cycle 1 -> {len(h)}); {result.openings} openings")
+            loss = 100 * (z[0] - z[-1]) / z[0]
+            print(f"contact loss     {loss:.3g} % of permanent contacts "
+                  f"(cycle 1 -> {len(h)}{'; negative: a gain' if loss < 0 else ''}); "
+                  f"{result.openings} openings")
     print(f"time taken       {w.get('total', math.nan):.1f} s (set-up {w.get('setup', 0):.1f} s,"
           f" loading {w.get('loading', 0):.1f} s)")
     if result.provenance:

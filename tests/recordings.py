@@ -37,7 +37,8 @@ _cache: dict[tuple[str, tuple[str, ...]], Path] = {}
 
 
 def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The folder holding the recordings (only ``*.rrd``, their ``.args`` notes and ``.lock`` files go there).
+    """The folder holding the recordings (only ``*.rrd``, their ``.args`` notes, the runs'
+    printed summaries ``.out`` and ``.lock`` files go there).
 
     By default a folder of the session's temporary directory (under pytest-xdist the one
     that holds the workers' own, so that the workers share it). ``TIGRAIN_TEST_RECORDINGS``
@@ -76,7 +77,14 @@ def _make(path: Path, args: tuple[str, ...]) -> None:
         if proc.returncode != 0:
             path.unlink(missing_ok=True)
             pytest.fail(f"`{' '.join(cmd[2:])}` failed ({proc.returncode}):\n{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}")
+        path.with_suffix(".out").write_text(proc.stdout)
         note.write_text(wanted)
+
+
+def printed_summary(tmp_path_factory: pytest.TempPathFactory, name: str,
+                    args: tuple[str, ...] = ()) -> str:
+    """What ``tigrain run`` printed when it made the recording ``name`` (its summary)."""
+    return recording(tmp_path_factory, name, args).with_suffix(".out").read_text()
 
 
 def bare_recording(path: Path, application_id: str = "tigrain", recording_id: str = "bare") -> Path:

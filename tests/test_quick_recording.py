@@ -124,3 +124,25 @@ def test_provenance_of_the_run(run):
     assert prov["arch"] == "x64" and prov["tigrain_version"] == run.tigrain_version
     assert (prov["git_commit"], prov["git_modified"]) == source_commit()
     assert prov["taichi"].startswith("1.7") and prov["python"].count(".") == 2
+
+
+def test_the_printed_summary_agrees_with_the_recording(run, tmp_path_factory):
+    """``tigrain run``'s closing summary: each line says what the recording holds (the
+    scene, the cycles, the final settlement of /cycles/settlement, the code, the file)."""
+    from recordings import printed_summary
+
+    text = printed_summary(tmp_path_factory, *SHORT)
+    lines = {ln[:17].strip(): ln[17:] for ln in text.splitlines() if len(ln) > 17}
+    for key in ("scene", "deposition", "bed height", "solid fraction", "coordination",
+                "max overlap", "cycles", "final settlement", "log law", "peak accel.",
+                "contact loss", "time taken", "code", "recording"):
+        assert key in lines, (key, text)
+    assert lines["scene"].startswith("quick (seed 7, 40 grains)")
+    assert lines["cycles"] == "5"
+    n, h = run.cycle_series("/cycles/settlement")
+    assert lines["final settlement"].startswith(f"{h[-1] * 1e3:.4g} mm")
+    assert lines["recording"] == str(run.path)
+    commit = run.provenance["git_commit"]
+    assert (f"git {commit[:7]}" if commit else "not a git checkout") in lines["code"]
+    loss = lines["contact loss"]
+    assert ("negative: a gain" in loss) == loss.startswith("-")
