@@ -30,10 +30,9 @@ import numpy as np
 
 from analysis.fields import MapGrid, default_cell
 
-from . import SCHEMA_VERSION, __version__
+from . import SCHEMA_VERSION, __version__, runtime
 from .energy import CHANNELS as BALANCE_CHANNELS
 from .energy import balance_error
-from . import runtime
 from .errors import RecordingError, TigrainError
 from .provenance import provenance
 from .scene import Scene, scene_from_dict, scene_to_flat, scene_to_toml
