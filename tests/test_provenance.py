@@ -22,11 +22,14 @@ def test_the_commit_is_this_checkouts_and_says_whether_tracked_files_differ():
         assert (commit, modified) == ("", False)
         return
     head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True,
-                          text=True, check=True).stdout.strip()
+                          text=True)
+    if head.returncode != 0:  # git refuses this checkout (e.g. another user's): no commit
+        assert (commit, modified) == ("", False)
+        return
     status = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain",
                              "--untracked-files=no"], capture_output=True, text=True,
                             check=True).stdout.strip()
-    assert commit == head and len(commit) == 40
+    assert commit == head.stdout.strip() and len(commit) == 40
     assert modified == bool(status)
 
 
