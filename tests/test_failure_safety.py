@@ -95,9 +95,19 @@ def assert_prefix_of(stopped, full) -> None:
 
 def check_resumed(out: Path, stopped, full) -> None:
     """Resume ``out`` (the recording ``stopped`` read back) and compare with ``full``."""
+    from tigrain.simulation import read_checkpoint
+
+    at_cycle = read_checkpoint(checkpoint_of(out))[0]["cycles_done"]
     done = resume(out)
     check_ok(done)
     resumed = load_run(out)
+    # the provenance names each process that wrote a part, the resuming one last
+    prov, before = resumed.provenance, stopped.provenance
+    assert prov["resumes"] == before["resumes"] + 1
+    from_cycle = list(prov["processes.from_cycle"])
+    assert from_cycle[0] == 0 and from_cycle[-1] == at_cycle and from_cycle == sorted(from_cycle)
+    assert list(prov["processes.git_commit"]) == [prov["git_commit"]] * (prov["resumes"] + 1)
+    assert "; resumed " in done.stdout
     assert resumed.recording_id == stopped.recording_id
     assert resumed.properties["recording.start_time"] == stopped.properties["recording.start_time"]
     assert resumed.ok and resumed.stop_reason == "completed" and not resumed.truncated
@@ -184,7 +194,7 @@ def test_sigkill_leaves_a_readable_prefix_and_resumes_twice_to_the_result(killed
         assert again.recording_id == stopped.recording_id and again.stop_reason is None
         assert len(again.cycle_settlement[0]) >= cycle
         assert_prefix_of(again, full)
-        check_resumed(out, stopped, full)
+        check_resumed(out, again, full)
     else:
         again = load_run(out)
         assert again.ok and again.recording_id == stopped.recording_id

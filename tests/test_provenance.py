@@ -80,3 +80,52 @@ def test_recorded_read_back_and_updated(tmp_path):
         pass
     assert load_run(bare).provenance == {}
     assert "provenance.git_commit" not in load_runs([bare]).column_names
+
+
+def test_a_resumed_runs_history_names_every_process():
+    """``with_history``: one process, ``resumes`` 0 and no lists; resumed, a list a key with
+    one element a process in order (the checkpoint's, then this one's), and the summary
+    line says so and names the other code."""
+    from tigrain.provenance import PROCESS_KEYS, process_entry, unknown_process, with_history
+
+    first = {"git_commit": "aa" * 20, "git_modified": False, "tigrain_version": "0.1.0",
+             "taichi": "1.7.4", "arch": "x64", "cpu": "A", "python": "3.11"}
+    alone = with_history(first, [], 0)
+    assert alone["resumes"] == 0 and not any(k.startswith("processes.") for k in alone)
+    assert "resumed" not in describe(alone)
+    second = {**first, "git_commit": "bb" * 20, "git_modified": True, "cpu": "B"}
+    done = with_history(second, [process_entry(first, 0)], 40)
+    assert done["resumes"] == 1 and done["git_commit"] == "bb" * 20
+    assert done["processes.git_commit"] == ["aa" * 20, "bb" * 20]
+    assert done["processes.git_modified"] == [False, True]
+    assert done["processes.cpu"] == ["A", "B"]
+    assert done["processes.from_cycle"] == [0, 40]
+    assert set(k[len("processes."):] for k in done if k.startswith("processes.")) == {
+        *PROCESS_KEYS, "from_cycle"}
+    line = describe(done)
+    assert "git bbbbbbb (modified)" in line
+    assert line.endswith("; resumed 1 time, parts by git aaaaaaa")
+    same = with_history(first, [process_entry(first, 0), process_entry(first, 10)], 20)
+    assert same["resumes"] == 2 and describe(same).endswith("; resumed 2 times")
+    old = with_history(first, [unknown_process()], 10)  # a checkpoint without a history
+    assert old["processes.git_commit"] == ["", "aa" * 20]
+    assert describe(old).endswith("parts by an unknown commit")
+
+
+def test_the_history_round_trips_through_a_recording(tmp_path):
+    """The lists keep their element types in the property and in ``load_runs``."""
+    from tigrain.provenance import process_entry, with_history
+
+    first = {"git_commit": "aa" * 20, "git_modified": False, "arch": "x64"}
+    prov = with_history({**first, "git_modified": True}, [process_entry(first, 0)], 7)
+    path = tmp_path / "r.rrd"
+    with Recorder(path, scene={"a": 1}, scene_toml="", version="0",
+                  schema_version=tigrain.SCHEMA_VERSION, provenance=prov):
+        pass
+    run = load_run(path)
+    assert run.provenance["resumes"] == 1
+    assert list(run.provenance["processes.git_modified"]) == [False, True]
+    assert list(run.provenance["processes.from_cycle"]) == [0, 7]
+    assert list(run.provenance["processes.git_commit"]) == ["aa" * 20, "aa" * 20]
+    table = load_runs([path])
+    assert table["provenance.resumes"].to_pylist() == [1]

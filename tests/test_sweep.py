@@ -374,6 +374,7 @@ def test_quick_preset_on_two_workers_then_resume(tmp_path, capsys):
 
     commit, modified = source_commit()  # the code that made the runs, in every row
     assert all((r["git_commit"], r["git_modified"]) == (commit, str(modified)) for r in rows)
+    assert all(r["resumes"] == "0" for r in rows)
     import pyarrow.parquet as pq
 
     assert pq.read_table(out / "sweep.parquet").column("run_id").to_pylist() == ids
@@ -540,4 +541,5 @@ def test_a_killed_run_resumes_from_its_checkpoint(tmp_path):
     assert "resuming from its checkpoint" in (out / "long.log").read_text()
     (row,) = rows_of(out / "sweep.csv")
     assert row["status"] == "completed" and row["n_cycles"] == "8"
+    assert row["resumes"] == "1"  # the row says the run was continued
     assert not ckpt.exists()

@@ -97,6 +97,40 @@ def provenance(arch: str = "") -> dict[str, str | bool | int]:
     return out
 
 
+#: The keys kept for each process that wrote part of a resumed run (``processes.KEY``).
+PROCESS_KEYS = ("git_commit", "git_modified", "tigrain_version", "taichi", "arch", "cpu")
+
+
+def process_entry(prov: dict, from_cycle: int) -> dict[str, str | bool | int]:
+    """This process's part of a run's history, for a checkpoint (JSON-able): the
+    :data:`PROCESS_KEYS` of ``prov`` and ``from_cycle``, the load cycle it started from (0
+    for the process that set the bed up)."""
+    return {**{k: prov.get(k, False if k == "git_modified" else "") for k in PROCESS_KEYS},
+            "from_cycle": int(from_cycle)}
+
+
+def with_history(prov: dict, earlier: list[dict], from_cycle: int) -> dict:
+    """``prov`` (this process's) with the history of the run it continues: ``resumes``, how
+    many times the run was resumed (0: one process made it all); and, for a resumed run,
+    ``processes.KEY`` for each of :data:`PROCESS_KEYS` and ``processes.from_cycle``, lists
+    with one element a process in order, ``earlier`` (from the checkpoint) and this one
+    last. A resumed run may so be told apart from one made by one process, and a run
+    continued by other code from one continued by the same."""
+    out = dict(prov)
+    out["resumes"] = len(earlier)
+    if earlier:
+        entries = [*earlier, process_entry(prov, from_cycle)]
+        for key in (*PROCESS_KEYS, "from_cycle"):
+            out[f"processes.{key}"] = [e[key] for e in entries]
+    return out
+
+
+def unknown_process() -> dict[str, str | bool | int]:
+    """The history entry of a process that a checkpoint without one names (a checkpoint
+    written before they were kept): every value empty, from cycle 0."""
+    return process_entry({}, 0)
+
+
 def describe(prov: dict) -> str:
     """One line for a run's summary: ``tigrain 0.1.0, git 8191152 (modified), Taichi 1.7.4
     on x64``."""
@@ -104,5 +138,17 @@ def describe(prov: dict) -> str:
     code = f"git {commit[:7]}" + (" (modified)" if prov.get("git_modified") else "") \
         if commit else "not a git checkout"
     arch = f" on {prov['arch']}" if prov.get("arch") else ""
-    return (f"tigrain {prov.get('tigrain_version', '?')}, {code}, Taichi "
+    line = (f"tigrain {prov.get('tigrain_version', '?')}, {code}, Taichi "
             f"{prov.get('taichi', '?')}{arch}, Python {prov.get('python', '?')}")
+    resumes = int(prov.get("resumes", 0) or 0)
+    if resumes:
+        line += f"; resumed {resumes} time{'s' if resumes > 1 else ''}"
+        commits = prov.get("processes.git_commit") or []
+        modified = prov.get("processes.git_modified") or []
+        mine = (commit, bool(prov.get("git_modified")))
+        others = sorted({(f"git {c[:7]}" + (" (modified)" if m else "")) if c
+                         else "an unknown commit"
+                         for c, m in zip(commits, modified) if (c, bool(m)) != mine})
+        if others:
+            line += ", parts by " + ", ".join(others)
+    return line

@@ -34,7 +34,7 @@ from . import SCHEMA_VERSION, __version__, runtime
 from .energy import CHANNELS as BALANCE_CHANNELS
 from .energy import balance_error
 from .errors import RecordingError, TigrainError
-from .provenance import provenance
+from .provenance import process_entry, provenance, unknown_process, with_history
 from .scene import Scene, scene_from_dict, scene_to_flat, scene_to_toml
 from .simulation import Observer, Simulation, Snapshot, read_checkpoint
 
@@ -527,6 +527,16 @@ def resume_run(out: str | Path, *, progress: bool = True, spawn: bool = False,
                 connect=connect, resume=(extra, arrays))[0]
 
 
+def _earlier_processes(extra: dict) -> list[dict]:
+    """The processes that wrote the parts of a run before its checkpoint (its key
+    ``processes``); a checkpoint written before they were kept names one unknown one. A
+    missing value reads as unknown."""
+    entries = extra.get("processes")
+    if not isinstance(entries, list) or not entries:
+        return [unknown_process()]
+    return [{**unknown_process(), **(e if isinstance(e, dict) else {})} for e in entries]
+
+
 def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,
          spawn: bool, connect: str | None, resume: tuple[dict, dict] | None = None,
          checkpoints: bool = True, setups: str | Path | None = None) -> list[RunResult]:
@@ -544,7 +554,11 @@ def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,
     extra, arrays = resume if resume is not None else ({}, {})
     wall_before = float(extra.get("wall_time_s", 0.0))
     outs = [None if o is None else Path(o) for o in outs]
-    prov = provenance(runtime.arch_in_use() if runtime.initialised() else "")
+    # what made the run: this process, and those of the parts before a resume
+    earlier = _earlier_processes(extra) if resume is not None else []
+    from_cycle = int(extra.get("cycles_done", 0))
+    mine = provenance(runtime.arch_in_use() if runtime.initialised() else "")
+    prov = with_history(mine, earlier, from_cycle)
     try:
         for k, (sc, out) in enumerate(zip(scenes, outs)):
             if out is None:
@@ -593,6 +607,7 @@ def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,
             "scene_toml": scene_to_toml(scene), "cycles": int(n_cycles), "cycles_done": int(c),
             "recorder": recorder.state(), "openings": int(collector.openings),
             "wall_time_s": wall_before + wallclock.perf_counter() - t_start,
+            "processes": [*earlier, process_entry(mine, from_cycle)],
         }
         saved = {**obs.state_arrays(), "cycles_n": n.astype(np.int64)}
         saved.update({"cycle_" + k: v for k, v in cols.items()})
@@ -605,8 +620,10 @@ def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,
 
     try:
         sim = Simulation(scenes)
-        if not prov["arch"]:  # the backend is known once the engine is built
-            prov["arch"] = runtime.arch_in_use()
+        if not mine["arch"]:  # the backend is known once the engine is built
+            mine["arch"] = runtime.arch_in_use()
+            prov.clear()
+            prov.update(with_history(mine, earlier, from_cycle))  # the results' too
             for k, recorder in enumerate(recorders):
                 if recorder is not None:
                     recorder.set_provenance(prov)

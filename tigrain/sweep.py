@@ -422,8 +422,9 @@ SUMMARY_COLUMNS = (
     "directional_F", "directional_df", "directional_critical", "directional_reject",
     "law_error", "granger_error",
 )
-#: The provenance keys (``tigrain.provenance``) copied into each row: the code that made it.
-PROVENANCE_COLUMNS = ("git_commit", "git_modified")
+#: The provenance keys (``tigrain.provenance``) copied into each row: the code that made it
+#: (the last process's, for a resumed run) and how many times the run was resumed.
+PROVENANCE_COLUMNS = ("git_commit", "git_modified", "resumes")
 #: Columns of every row besides the swept values (which come after ``run_id``).
 ROW_COLUMNS = ("run_id", "status", "error", "path", *SUMMARY_COLUMNS, "setup_damped",
                "wall_time_s", *PROVENANCE_COLUMNS)
