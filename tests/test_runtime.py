@@ -154,3 +154,43 @@ def test_init_removes_a_stale_lock_and_taichi_then_uses_its_cache(tmp_path):
     assert "Lock" not in err.replace("offline-cache lock", "")  # Taichi's own warning
     assert not lock.exists()  # Taichi took it and released it
     assert any(cache.glob("*.tic"))  # and wrote its cache there
+
+
+def test_processes_ending_together_write_the_cache_in_turn(tmp_path):
+    """A process finalises Taichi at exit holding tigrain's lock in the cache folder
+    (runtime.finish_in_turn). Here the test holds that lock and, while it does, Taichi's
+    own lock file as a process writing the index would: the child, ending meanwhile,
+    waits for its turn instead of finding Taichi's lock taken (its "Lock ... failed"
+    warning) and leaving its kernel out of the cache. Without the turn the child ends
+    within the lock's lifetime and this fails."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    from tigrain.locks import locked
+
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    script = tmp_path / "one_kernel.py"
+    script.write_text("import time\nfrom tigrain import runtime\nruntime.init(threads=1)\n"
+                      "import taichi as ti\nx = ti.field(ti.f64, 4)\n\n\n"
+                      "@ti.kernel\ndef k():\n    for i in x:\n        x[i] = 2 * i\n\n\n"
+                      "k()\nprint('SUM', x.to_numpy().sum(), flush=True)\ntime.sleep(0.5)\n")
+    env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(cache))
+    taichi_lock = cache / runtime.CACHE_LOCK_NAME
+    with locked(cache / runtime.EXIT_LOCK_NAME):
+        child = subprocess.Popen([sys.executable, str(script)], env=env, text=True,
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        line = child.stdout.readline()
+        while line.startswith("[Taichi]"):  # the banner
+            line = child.stdout.readline()
+        assert line.strip() == "SUM 12.0"  # compiled and ran; it ends in 0.5 s
+        taichi_lock.touch()  # another process writing the index
+        time.sleep(2.0)
+        assert child.poll() is None  # waiting for its turn
+        taichi_lock.unlink()
+    _, err = child.communicate(timeout=120)
+    assert child.returncode == 0, err[-2000:]
+    assert "Lock" not in err and "finalising Taichi" not in err
+    assert any(cache.glob("*.tic"))  # its kernel was stored

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import atexit
 import os
 import sys
 import time
@@ -60,10 +61,14 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
         _short_positions()
     if os.environ.get("TIGRAIN_TI_SOURCE_CACHE") != "0":
         _source_once()
-    if _offline_cache_on(kwargs):
+    cache_on = _offline_cache_on(kwargs)
+    if cache_on:
         clear_stale_cache_lock(_offline_cache_dir(kwargs))
     ti.init(**kwargs)
     _state["key"] = key
+    if cache_on:
+        _state["cache_dir"] = _offline_cache_dir(kwargs)
+        atexit.register(finish_in_turn)
 
 
 # Taichi's offline cache (compiled kernels, reused by later processes) guards its index
@@ -76,6 +81,35 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None,
 # one older than this is left by a process that is gone.
 STALE_CACHE_LOCK_S = 600.0
 CACHE_LOCK_NAME = "ticache.lock"  # Taichi's name for it, inside the cache folder
+
+
+#: tigrain's own lock in Taichi's cache folder, held while a process finalises Taichi at exit
+EXIT_LOCK_NAME = "tigrain-exit.lock"
+
+
+def finish_in_turn() -> None:
+    """Finalise Taichi (``ti.reset``), which writes the offline cache's index, holding
+    tigrain's lock in the cache folder; registered at exit by :func:`init`.
+
+    Left to itself, Taichi writes the index when the process ends, under its ``O_EXCL``
+    lock (above): of two processes ending within its 250 ms of retries, say a sweep's
+    workers or the tests' (two "Lock ... failed" warnings a parallel suite run here), one
+    gives up and its new kernels are not stored, to be compiled again by the next process.
+    Holding this lock, processes ending together write in turn. A failure is said on
+    stderr; the process ends anyway."""
+    cache_dir = _state.pop("cache_dir", None)
+    if cache_dir is None or not _state:
+        return
+    try:
+        if Path(cache_dir).is_dir():
+            with locked(Path(cache_dir) / EXIT_LOCK_NAME):
+                ti.reset()
+        else:  # nothing compiled into it (Taichi makes it): nothing to take turns on
+            ti.reset()
+    except Exception as err:  # noqa: BLE001 - at exit: say it, and end
+        print(f"tigrain: finalising Taichi at exit failed: {type(err).__name__}: {err}",
+              file=sys.stderr)
+    _state.clear()
 
 
 def _offline_cache_on(kwargs: dict) -> bool:
