@@ -622,8 +622,9 @@ def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,
         sim = Simulation(scenes)
         if not mine["arch"]:  # the backend is known once the engine is built
             mine["arch"] = runtime.arch_in_use()
-            prov.clear()
-            prov.update(with_history(mine, earlier, from_cycle))  # the results' too
+            prov = with_history(mine, earlier, from_cycle)
+            for r in results:
+                r.provenance = prov
             for k, recorder in enumerate(recorders):
                 if recorder is not None:
                     recorder.set_provenance(prov)
