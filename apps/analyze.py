@@ -165,6 +165,10 @@ def format_run(s: dict[str, Any], run) -> str:
     lines = [f"== {run.path}",
              f"   {s['name']}: {', '.join(scene_bits)}; {s['n_cycles']} cycles recorded "
              f"({_g(s['cycles_planned'], 'g')} planned), {status}"]
+    if getattr(run, "provenance", None):
+        from tigrain.provenance import describe
+
+        lines.append(f"   code          {describe(run.provenance)}")
 
     if s.get("law_error"):
         lines.append(f"   log law       not fitted: {s['law_error']}")

@@ -58,6 +58,11 @@ def test_one_run_prints_fits_and_writes_summary_and_figures(short_run, tmp_path,
     # Five cycles are too few for l = 1: the reason is printed instead of a reading.
     assert "causality     not computed" in text and "need at least 7 cycles" in text
     assert "Table 1" not in text
+    from analysis.io import load_run
+    from tigrain.provenance import describe
+
+    assert f"   code          {describe(load_run(short_run).provenance)}\n" in text
+    assert "   code          tigrain " in text  # the recording says what made it
 
     rows = _rows(out / "summary.csv")
     assert len(rows) == 1
