@@ -86,7 +86,7 @@ def test_a_resumed_runs_history_names_every_process():
     """``with_history``: one process, ``resumes`` 0 and no lists; resumed, a list a key with
     one element a process in order (the checkpoint's, then this one's), and the summary
     line says so and names the other code."""
-    from tigrain.provenance import PROCESS_KEYS, process_entry, unknown_process, with_history
+    from tigrain.provenance import PROCESS_KEYS, process_entry, with_history
 
     first = {"git_commit": "aa" * 20, "git_modified": False, "tigrain_version": "0.1.0",
              "taichi": "1.7.4", "arch": "x64", "cpu": "A", "python": "3.11"}
@@ -107,7 +107,7 @@ def test_a_resumed_runs_history_names_every_process():
     assert line.endswith("; resumed 1 time, parts by git aaaaaaa")
     same = with_history(first, [process_entry(first, 0), process_entry(first, 10)], 20)
     assert same["resumes"] == 2 and describe(same).endswith("; resumed 2 times")
-    old = with_history(first, [unknown_process()], 10)  # a checkpoint without a history
+    old = with_history(first, [process_entry({}, 0)], 10)  # an unknown process
     assert old["processes.git_commit"] == ["", "aa" * 20]
     assert describe(old).endswith("parts by an unknown commit")
 

@@ -102,7 +102,7 @@ PROCESS_KEYS = ("git_commit", "git_modified", "tigrain_version", "taichi", "arch
 
 
 def process_entry(prov: dict, from_cycle: int) -> dict[str, str | bool | int]:
-    """This process's part of a run's history, for a checkpoint (JSON-able): the
+    """A process's part of a run's history, for a checkpoint (JSON-able): the
     :data:`PROCESS_KEYS` of ``prov`` and ``from_cycle``, the load cycle it started from (0
     for the process that set the bed up)."""
     return {**{k: prov.get(k, False if k == "git_modified" else "") for k in PROCESS_KEYS},
@@ -123,12 +123,6 @@ def with_history(prov: dict, earlier: list[dict], from_cycle: int) -> dict:
         for key in (*PROCESS_KEYS, "from_cycle"):
             out[f"processes.{key}"] = [e[key] for e in entries]
     return out
-
-
-def unknown_process() -> dict[str, str | bool | int]:
-    """The history entry of a process that a checkpoint without one names (a checkpoint
-    written before they were kept): every value empty, from cycle 0."""
-    return process_entry({}, 0)
 
 
 def describe(prov: dict) -> str:

@@ -34,7 +34,7 @@ from . import SCHEMA_VERSION, __version__, runtime
 from .energy import CHANNELS as BALANCE_CHANNELS
 from .energy import balance_error
 from .errors import RecordingError, TigrainError
-from .provenance import process_entry, provenance, unknown_process, with_history
+from .provenance import process_entry, provenance, with_history
 from .scene import Scene, scene_from_dict, scene_to_flat, scene_to_toml
 from .simulation import Observer, Simulation, Snapshot, read_checkpoint
 
@@ -529,12 +529,11 @@ def resume_run(out: str | Path, *, progress: bool = True, spawn: bool = False,
 
 def _earlier_processes(extra: dict) -> list[dict]:
     """The processes that wrote the parts of a run before its checkpoint (its key
-    ``processes``); a checkpoint written before they were kept names one unknown one. A
-    missing value reads as unknown."""
-    entries = extra.get("processes")
-    if not isinstance(entries, list) or not entries:
-        return [unknown_process()]
-    return [{**unknown_process(), **(e if isinstance(e, dict) else {})} for e in entries]
+    ``processes``), each through :func:`process_entry` (a missing value reads as unknown);
+    a checkpoint written before they were kept names one unknown process."""
+    entries = [e for e in extra.get("processes") or [] if isinstance(e, dict)]
+    return [process_entry(e, e.get("from_cycle", 0)) for e in entries] or [
+        process_entry({}, 0)]
 
 
 def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import atexit
+import contextlib
 import os
 import sys
 import time
@@ -100,11 +101,11 @@ def finish_in_turn() -> None:
     cache_dir = _state.pop("cache_dir", None)
     if cache_dir is None or not _state:
         return
+    # a folder not made yet (Taichi makes it) holds nothing to take turns on
+    turn = (locked(Path(cache_dir) / EXIT_LOCK_NAME) if Path(cache_dir).is_dir()
+            else contextlib.nullcontext())
     try:
-        if Path(cache_dir).is_dir():
-            with locked(Path(cache_dir) / EXIT_LOCK_NAME):
-                ti.reset()
-        else:  # nothing compiled into it (Taichi makes it): nothing to take turns on
+        with turn:
             ti.reset()
     except Exception as err:  # noqa: BLE001 - at exit: say it, and end
         print(f"tigrain: finalising Taichi at exit failed: {type(err).__name__}: {err}",
