@@ -147,11 +147,39 @@ def _n_trend_columns(trends: bool) -> int:
     return 3 if trends else 1
 
 
-def min_length(lags: int, burn_in: int = 0, trends: bool = True) -> int:
-    """Shortest series :func:`granger` accepts: ``nobs`` must exceed the unrestricted
-    model's ``2 l + 3`` coefficients (``2 l + 1`` without trends), so
-    ``N >= 3 l + burn_in + 4`` (``3 l + burn_in + 2`` without trends)."""
-    return lags + burn_in + _n_trend_columns(trends) + 2 * lags + 1
+def min_length(lags: int, burn_in: int = 0, trends: bool = True, reading: str = "joint") -> int:
+    """Shortest series :func:`granger` accepts for ``reading``.
+
+    The unrestricted model has ``p = 2 l + 3`` coefficients (``2 l + 1`` without trends) and
+    is fitted on ``nobs = N - l - burn_in`` rows, so its residuals lie in a space of
+    ``nobs - p`` dimensions. The directional reading needs one residual variance, hence one
+    residual degree of freedom: ``nobs >= p + 1``. The joint reading needs the 2x2
+    covariance of the two equations' residuals to be non-singular, hence two independent
+    residual vectors: ``nobs >= p + 2`` (with ``nobs = p + 1`` both residual columns lie on
+    the same line and the determinant is zero exactly, whatever rounding prints).
+
+    So ``N >= 3 l + burn_in + 5`` (joint) and ``3 l + burn_in + 4`` (directional) with
+    trends, two fewer without: for ``l = 1``, 8 and 7 cycles; for ``l = 10``, 35 and 34.
+    """
+    reading = v.choice("reading", reading, READINGS)
+    residual_dims = 2 if reading == "joint" else 1
+    n_unrestricted = _n_trend_columns(trends) + 2 * lags
+    return lags + burn_in + n_unrestricted + residual_dims
+
+
+def _full_rank(res: np.ndarray, y: np.ndarray) -> bool:
+    """Whether the residual columns ``res`` (nobs, m) are linearly independent and not zero.
+
+    Each column is measured against the size of the series it belongs to (``y``'s column of
+    the same index), so that a residual of rounding size (an exactly predictable series) or
+    two collinear residual columns count as rank deficient whatever the units of ``h`` and
+    ``z``. A singular value under ``max(shape) * eps`` of the scaled columns is rounding.
+    """
+    scale = np.sqrt(np.sum(y**2, axis=0))
+    scale[scale == 0] = 1.0
+    s = np.linalg.svd(res / scale, compute_uv=False)
+    tol = max(res.shape) * np.finfo(np.float64).eps
+    return bool(s.size == res.shape[1] and s.min() > tol)
 
 
 def _lagged(x: np.ndarray, lags: int) -> np.ndarray:
@@ -294,7 +322,7 @@ def granger(
     ------
     ValueError
         Series of different lengths, non-finite values, series shorter than
-        :func:`min_length`, ``lags < 1``, ``alpha`` outside (0, 1), an unknown
+        :func:`min_length` for the reading, ``lags < 1``, ``alpha`` outside (0, 1), an unknown
         ``reading``, ``method``, ``errors`` or ``restricted_trends``, or a model whose
         residuals vanish.
     """
@@ -312,11 +340,12 @@ def granger(
     h = v.finite_vector("h", h)
     z = v.finite_vector("z", z)
     n = v.same_length(h=h, z=z)
-    need = min_length(lags, burn_in, trends)
+    need = min_length(lags, burn_in, trends, reading)
     if n < need:
         raise ValueError(
-            f"series too short for lags={lags}, burn_in={burn_in}: need at least {need} "
-            f"cycles (N >= 3*lags + burn_in + {need - 3 * lags - burn_in}), got N={n}"
+            f"series too short for the {reading} reading with lags={lags}, burn_in={burn_in}"
+            f"{'' if trends else ', no trends'}: need at least {need} cycles "
+            f"(N >= 3*lags + burn_in + {need - 3 * lags - burn_in}), got N={n}"
         )
     nobs = n - lags - burn_in
     fac = _factor(factor, n, lags, nobs)
@@ -332,6 +361,13 @@ def granger(
         (fit(X["restricted_h"], y[:, :1])[:, 0], fit(X["restricted_z"], y[:, 1:])[:, 0])
     )
 
+    used = slice(None) if reading == "joint" else slice(0, 1)
+    y_used = y[burn_in:, used]
+    if not (_full_rank(res_u[:, used], y_used) and _full_rank(res_r[:, used], y_used)):
+        raise ValueError(
+            "a residual (co)variance is zero or singular: the series are constant or exactly "
+            "predictable from their lags and trends; the measure is undefined"
+        )
     if reading == "joint":
         sigma_r = float(np.linalg.det(res_r.T @ res_r / nobs))
         sigma_u = float(np.linalg.det(res_u.T @ res_u / nobs))
@@ -342,11 +378,6 @@ def granger(
         sigma_u = float(np.mean(res_u[:, 0] ** 2))
         df = lags
         hypothesis = "H0: b = 0 (z does not cause h)"
-    if not (sigma_u > 0 and sigma_r > 0):
-        raise ValueError(
-            "a residual (co)variance is zero: the series are constant or exactly "
-            "predictable from their lags and trends; the measure is undefined"
-        )
     F = fac * float(np.log(sigma_r / sigma_u))
     critical = float(stats.chi2.ppf(1.0 - alpha, df))
     return GrangerResult(

@@ -237,8 +237,10 @@ def test_null_rejection_rate_at_one_percent_monte_carlo():
 @pytest.mark.parametrize(
     "args, kwargs, match",
     [
-        ((np.ones(20), np.ones(20), 10), {}, "series too short for lags=10.*need at least 34"),
-        ((np.ones(33), np.ones(33), 10), {}, "need at least 34"),
+        ((np.ones(20), np.ones(20), 10), {},
+         "series too short for the joint reading with lags=10.*need at least 35"),
+        ((np.ones(34), np.ones(34), 10), {}, "need at least 35"),
+        ((np.ones(33), np.ones(33), 10), {"reading": "directional"}, "need at least 34"),
         ((np.ones(50), np.ones(49), 2), {}, "mismatched lengths"),
         ((np.r_[np.ones(49), np.nan], np.ones(50), 2), {}, "h holds 1 non-finite"),
         ((np.ones(50), np.r_[np.inf, np.ones(49)], 2), {}, "z holds 1 non-finite"),
@@ -262,12 +264,46 @@ def test_bad_input_raises(args, kwargs, match):
         granger(*args, **kwargs)
 
 
-def test_min_length_counts_burn_in_and_trends():
-    assert min_length(10) == 34
-    assert min_length(10, burn_in=5) == 39
-    assert min_length(10, trends=False) == 32
-    h, z = simulate_var(34, seed=0)
-    assert granger(h, z, 10).nobs == 24
+def test_min_length_counts_burn_in_trends_and_reading():
+    # Joint: nobs >= (2l + 3) + 2; directional: nobs >= (2l + 3) + 1 (docs/analysis.md).
+    assert min_length(10) == min_length(10, reading="joint") == 35
+    assert min_length(10, reading="directional") == 34
+    assert min_length(1) == 8 and min_length(1, reading="directional") == 7
+    assert min_length(10, burn_in=5) == 40
+    assert min_length(10, trends=False) == 33
+    assert min_length(10, trends=False, reading="directional") == 32
+    h, z = simulate_var(35, seed=0)
+    assert granger(h, z, 10).nobs == 25
+    with pytest.raises(ValueError, match="unknown reading"):
+        min_length(2, reading="both")
+
+
+@pytest.mark.parametrize("trends", [True, False])
+@pytest.mark.parametrize("reading", ["joint", "directional"])
+@pytest.mark.parametrize("lags", range(1, 13))
+def test_granger_runs_at_min_length_and_refuses_one_fewer(lags, reading, trends):
+    """At the bound the measure is defined on random series (for both estimators); one
+    cycle fewer is refused with a message naming the minimum."""
+    need = min_length(lags, trends=trends, reading=reading)
+    rng = np.random.default_rng(1000 * lags + 10 * trends + (reading == "joint"))
+    for _ in range(3):
+        h, z = rng.normal(size=(2, need))
+        for method in ("ols", "rls"):
+            res = granger(h, z, lags, reading=reading, trends=trends, method=method)
+            assert np.isfinite(res.F) and res.sigma_unrestricted > 0 and res.sigma_restricted > 0
+    with pytest.raises(ValueError, match=rf"need at least {need} cycles .*got N={need - 1}"):
+        granger(h[:-1], z[:-1], lags, reading=reading, trends=trends)
+
+
+def test_collinear_residuals_are_refused_by_rank():
+    """Two series whose residuals are collinear (z a multiple of h plus its own trend) give
+    a joint covariance of rank 1: refused, whatever the determinant's rounding prints."""
+    h, _ = simulate_var(60, seed=3)
+    i = np.arange(1, 61, dtype=float)
+    z = 1e5 * h + 3.0 * i + 7.0
+    with pytest.raises(ValueError, match="zero or singular"):
+        granger(h, z, 2, reading="joint", restricted_trends="both")
+    assert np.isfinite(granger(h, z, 2, reading="directional").F)
 
 
 def test_constant_series_is_rejected_clearly():

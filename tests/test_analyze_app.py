@@ -56,7 +56,7 @@ def test_one_run_prints_fits_and_writes_summary_and_figures(short_run, tmp_path,
                      "contact loss", "% of the permanent contacts"):
         assert expected in text, expected
     # Five cycles are too few for l = 1: the reason is printed instead of a reading.
-    assert "causality     not computed" in text and "need at least 7 cycles" in text
+    assert "causality     not computed" in text and "need at least 8 cycles" in text
     assert "Table 1" not in text
     from analysis.io import load_run
     from tigrain.provenance import describe
