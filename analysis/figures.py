@@ -381,7 +381,15 @@ def _usable(summaries, acc_key: str) -> list[Mapping[str, Any]]:
             and np.isfinite(s["B"]) and np.isfinite(s[acc_key])]
 
 
-def transition_fits(summaries: Sequence[Mapping[str, Any]], acc_key: str = "acc_median_g",
+#: Axis labels of the summary's accelerations (:func:`analysis.summary.summarize_run`).
+ACC_LABELS = {
+    "acc_harmonic_g": "sleeper acceleration amplitude at the load frequency (median over cycles), g",
+    "acc_median_g": "peak sleeper acceleration (median over cycles of the peak |a|), g",
+    "acc_max_g": "peak sleeper acceleration (maximum over cycles), g",
+}
+
+
+def transition_fits(summaries: Sequence[Mapping[str, Any]], acc_key: str = "acc_harmonic_g",
                     group_key: str | None = "width_fraction", min_runs: int = 4,
                     weighted: bool = False, model: str = "hinge",
                     ) -> dict[Any, TransitionFit | StepFit | str]:
@@ -417,17 +425,17 @@ def transition_fits(summaries: Sequence[Mapping[str, Any]], acc_key: str = "acc_
     return out
 
 
-def plot_B_acceleration(summaries: Sequence[Mapping[str, Any]], acc_key: str = "acc_median_g",
+def plot_B_acceleration(summaries: Sequence[Mapping[str, Any]], acc_key: str = "acc_harmonic_g",
                         group_key: str | None = "width_fraction",
                         fits: Mapping[Any, TransitionFit | str] | None = None,
                         transition: bool = True, min_runs: int = 4,
                         reference_g: float | None = 1.4,
                         steps: Mapping[Any, StepFit | str] | None = None) -> Figure:
-    """Paper figure ``ouv_B_Acc``: settlement speed ``B`` (mm) against peak acceleration (g).
+    """Paper figure ``ouv_B_Acc``: settlement speed ``B`` (mm) against acceleration (g).
 
     ``summaries`` are :func:`analysis.summary.summarize_run` dicts (``B``, ``se_B_hac`` in m,
-    the acceleration under ``acc_key``: ``acc_median_g`` by default, the median over cycles
-    of the peak ``|a|``). Runs are grouped by ``group_key`` (the sleeper width fraction:
+    the acceleration under ``acc_key``: ``acc_harmonic_g`` by default, the median over
+    cycles of the load-frequency amplitude of the sleeper's acceleration). Runs are grouped by ``group_key`` (the sleeper width fraction:
     0.5 partially, 1.0 fully confined); error bars are the Newey-West errors of ``B``. With
     ``transition`` and at least ``min_runs`` runs in a group, its hinge fit
     (:func:`transition_fits`, or ``fits``) is drawn with the breakpoint and its interval;
@@ -475,10 +483,7 @@ def plot_B_acceleration(summaries: Sequence[Mapping[str, Any]], acc_key: str = "
                            f"{step.level_above * MM:.3g} mm"))
     if reference_g is not None and usable:
         ax.axvline(reference_g, color="0.5", lw=0.8, ls=":", label=f"paper: transition near {reference_g:g} g")
-    ax.set_xlabel({"acc_median_g": "peak acceleration (median over cycles of peak |a|), g",
-                   "acc_max_g": "peak acceleration (maximum over cycles), g",
-                   "acc_amplitude_median_g": "acceleration amplitude at the load frequency (median), g",
-                   }.get(acc_key, f"{acc_key} (g)"))
+    ax.set_xlabel(ACC_LABELS.get(acc_key, f"{acc_key} (g)"))
     ax.set_ylabel("settlement speed B (mm per e-fold of cycles)")
     ax.grid(alpha=0.3)
     ax.set_title("settlement speed against acceleration", fontsize=10)

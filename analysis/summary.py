@@ -6,6 +6,10 @@ the row that :mod:`analysis.table` lays out as the paper's Table 1. It reads onl
 per-cycle entities of the recording contract:
 
 * ``/cycles/settlement`` ``h(n)`` (m): the log law ``h = A + B ln n`` (paper, section 2.3);
+* ``/cycles/acceleration_amplitude`` (g): the median over the cycles of the sleeper's
+  acceleration amplitude at the load frequency, ``acc_harmonic_g``: what an accelerometer on
+  the sleeper reports at the drive frequency, and the acceleration the figures and the
+  B-against-acceleration fits use (docs/calibration.md, "The acceleration measure");
 * ``/cycles/peak_acceleration`` (g): its maximum and median over the cycles;
 * ``/cycles/permanent_contacts`` ``z(n)``: the permanent contact loss
   ``100 (z(1) - z(last)) / z(1)`` % and, with ``h``, both Granger readings
@@ -95,7 +99,10 @@ def summarize_run(
         ``n_cycles`` (cycles of ``h``);
         log law: ``A`` (m), ``B`` (m per e-fold of cycles), ``se_B``, ``se_B_hac`` (m),
         ``r2``, ``n_min``, ``n_used``, ``law_error`` (why the fit failed, else None);
-        ``acc_max_g``, ``acc_median_g``: peak sleeper acceleration over the cycles, g;
+        ``acc_harmonic_g``: median over the cycles of the sleeper's acceleration amplitude
+        at the load frequency, g (the acceleration of the figures and fits);
+        ``acc_max_g``, ``acc_median_g``: maximum and median over the cycles of the peak
+        ``|a|`` of a cycle, g (set by the hardest contact of the sleeper: landings);
         ``contact_loss_percent``: ``100 (z(1) - z(last)) / z(1)`` (None if ``z(1) = 0``);
         Granger: ``lags``, ``alpha``, ``granger_nobs``, and for ``reading`` in
         (``joint``, ``directional``): ``{reading}_F``, ``{reading}_df``,
@@ -124,6 +131,7 @@ def summarize_run(
     n_h, h = cycle_series(run, "/cycles/settlement")
     n_z, z = cycle_series(run, "/cycles/permanent_contacts")
     _, acc = cycle_series(run, "/cycles/peak_acceleration")
+    _, harmonic = cycle_series(run, "/cycles/acceleration_amplitude")
     out["n_cycles"] = int(n_h.size)
 
     # Settlement law.
@@ -139,6 +147,8 @@ def summarize_run(
 
     # Acceleration and contact loss.
     acc = acc[np.isfinite(acc)]
+    harmonic = harmonic[np.isfinite(harmonic)]
+    out["acc_harmonic_g"] = _float(np.median(harmonic)) if harmonic.size else None
     out["acc_max_g"] = _float(np.max(acc)) if acc.size else None
     out["acc_median_g"] = _float(np.median(acc)) if acc.size else None
     order = np.argsort(n_z, kind="stable")

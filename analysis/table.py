@@ -71,6 +71,7 @@ COLUMNS: tuple[Column, ...] = (
     Column("n_cycles", "N", _int),
     Column("B_mm", "B (mm)", _num(".4g")),
     Column("se_B_hac_mm", "se_hac (mm)", _num(".2g")),
+    Column("acc_harmonic_g", "acc harmonic (g)", _num(".3g")),
     Column("acc_max_g", "acc max (g)", _num(".3g")),
     Column("contact_loss_percent", "loss (%)", _num(".3g")),
 )

@@ -25,9 +25,9 @@ HELP = "fit settlement laws and causality on recordings"
 
 #: ``--acc`` choice -> summary key of the acceleration used for the B-against-acceleration figure.
 ACC_KEYS = {
+    "harmonic": "acc_harmonic_g",
     "median": "acc_median_g",
     "max": "acc_max_g",
-    "amplitude": "acc_amplitude_median_g",
 }
 
 READING_TEXT = {
@@ -65,9 +65,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="first cycle of the log-law fit window (default 1)")
     p.add_argument("--alpha", type=_probability, default=0.01, metavar="A",
                    help="risk level of the Granger tests (default 0.01)")
-    p.add_argument("--acc", choices=sorted(ACC_KEYS), default="median",
-                   help="acceleration of the B figure: median or max over cycles of the peak "
-                        "|a|, or median load-frequency amplitude (default median)")
+    p.add_argument("--acc", choices=sorted(ACC_KEYS), default="harmonic",
+                   help="acceleration of the B figure and fits: the median over cycles of "
+                        "the load-frequency amplitude (harmonic, default: what an "
+                        "accelerometer on the sleeper reports), or the median or max over "
+                        "cycles of the raw peak |a| (set by landings)")
     p.add_argument("--no-figures", action="store_true", help="write the CSV files only")
 
 
@@ -117,12 +119,9 @@ def _load(path: Path):
 def summarize(run, lags: int | None, n_min: float, alpha: float) -> tuple[dict[str, Any], Any]:
     """The run's summary (``analysis.summary.summarize_run`` plus extras) and its log-law fit.
 
-    Extras: ``name``; ``acc_amplitude_median_g`` (median over cycles of the load-frequency
-    amplitude of the acceleration, g); ``se_A``, ``se_A_hac``, ``hac_lags``,
+    Extras: ``name``; ``se_A``, ``se_A_hac``, ``hac_lags``,
     ``fit_first_cycle``, ``fit_last_cycle`` of the log-law fit (None without a fit).
     """
-    import numpy as np
-
     from analysis.figures import cycle_series
     from analysis.settlement import fit_log_law
     from analysis.summary import summarize_run
@@ -131,9 +130,6 @@ def summarize(run, lags: int | None, n_min: float, alpha: float) -> tuple[dict[s
     s = {"name": run.scene.get("name") or run.path.stem, **s}
     if s["n_cycles"] == 0:
         s["law_error"] = s["granger_error"] = "no loading cycle recorded (/cycles/settlement missing or empty)"
-    _, amp = cycle_series(run, "/cycles/acceleration_amplitude")
-    amp = amp[np.isfinite(amp)]
-    s["acc_amplitude_median_g"] = float(np.median(amp)) if amp.size else None
     fit = None
     s.update(se_A=None, se_A_hac=None, hac_lags=None, fit_first_cycle=None, fit_last_cycle=None)
     if s.get("law_error") is None:
@@ -180,9 +176,9 @@ def format_run(s: dict[str, Any], run) -> str:
                          f"(classical), {_g(s['se_' + name + '_hac'], '.2g', 1e3)} mm (HAC)")
         lines.append(f"                 r2 = {_g(s['r2'], '.3f')}")
 
-    lines.append(f"   acceleration  peak |a| per cycle: median {_g(s['acc_median_g'], '.3g', unit=' g')} "
-                 f"(max {_g(s['acc_max_g'], '.3g', unit=' g')}); load-frequency amplitude: median "
-                 f"{_g(s['acc_amplitude_median_g'], '.3g', unit=' g')}")
+    lines.append(f"   acceleration  load-frequency amplitude: median {_g(s['acc_harmonic_g'], '.3g', unit=' g')}; "
+                 f"peak |a| per cycle: median {_g(s['acc_median_g'], '.3g', unit=' g')} "
+                 f"(max {_g(s['acc_max_g'], '.3g', unit=' g')})")
     loss = s.get("contact_loss_percent")
     lines.append(f"   contact loss  {_g(loss, '.3g', unit=' %')} of the permanent contacts "
                  f"(first -> last cycle{'; negative: a gain' if loss is not None and loss < 0 else ''})")

@@ -139,9 +139,9 @@ def print_summary(result) -> None:
                 print(f"log law          not fitted: {exc}")
         import numpy as np
 
-        print(f"peak accel.      {np.median(result.cycle_peak_acc):.3g} g (median over cycles of "
-              f"the peak |a|; max {result.cycle_peak_acc.max():.3g} g); load-frequency "
-              f"amplitude {np.median(result.cycle_acc_amplitude):.3g} g")
+        print(f"acceleration     {np.median(result.cycle_acc_amplitude):.3g} g at the load "
+              f"frequency (acc_harmonic_g: median over cycles); peak |a| median "
+              f"{np.median(result.cycle_peak_acc):.3g} g, max {result.cycle_peak_acc.max():.3g} g")
         if z[0] > 0:
             loss = 100 * (z[0] - z[-1]) / z[0]
             print(f"contact loss     {loss:.3g} % of permanent contacts "

@@ -101,7 +101,8 @@ class ReferenceDEM:
     integrator: str = "verlet"
     gear_values: int = 5
     symmetry_dashpot: bool = True  # False: no tangential force on the symmetry plane
-    sleeper: dict | None = None  # x0, x1, height, mass, F0, dF, omega, cyclic
+    # x0, x1, height, mass, F0, dF, omega, cyclic, form ("sine" when absent)
+    sleeper: dict | None = None
     time: float = 0.0
     contacts: dict = field(default_factory=dict)
 
@@ -252,8 +253,17 @@ class ReferenceDEM:
         return F, f_sleeper, new
 
     def load(self, t: float) -> float:
+        """The downward load on the sleeper, N: ``F0`` (static), or the cyclic load of the
+        scene's ``load.form`` as docs/model.md writes it."""
         sp = self.sleeper
-        return sp["F0"] + (sp["dF"] * math.sin(sp["omega"] * t) if sp["cyclic"] else 0.0)
+        if not sp["cyclic"]:
+            return sp["F0"]
+        wt = sp["omega"] * t
+        form = sp.get("form", "sine")
+        if form == "haversine":
+            return sp["F0"] + sp["dF"] * (1.0 - math.cos(wt)) / 2.0
+        sine = sp["F0"] + sp["dF"] * math.sin(wt)
+        return max(sine, 0.0) if form == "clipped" else sine
 
     # -- time stepping ----------------------------------------------------------------
     def step(self):

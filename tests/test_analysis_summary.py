@@ -43,6 +43,7 @@ def fake_run(n_cycles=1000, seed=1, first=1, b=COUPLING):
             "/cycles/settlement": (n, h),
             "/cycles/permanent_contacts": (n, z),
             "/cycles/peak_acceleration": (n, acc),
+            "/cycles/acceleration_amplitude": (n, 0.5 * acc + 0.01 * (n % 7)),
         },
         scene=dict(SCENE),
     ), (n, h, z, acc)
@@ -61,6 +62,7 @@ def test_summary_values():
     assert s["r2"] == pytest.approx(fit.r2, rel=1e-12) and s["law_error"] is None
     assert s["acc_max_g"] == pytest.approx(acc.max())
     assert s["acc_median_g"] == pytest.approx(np.median(acc))
+    assert s["acc_harmonic_g"] == pytest.approx(np.median(0.5 * acc + 0.01 * (n % 7)))
     assert s["contact_loss_percent"] == pytest.approx(100 * (z[0] - z[-1]) / z[0])
     assert 30 < s["contact_loss_percent"] < 50  # ~500 contacts falling to ~300
     for reading, df in (("joint", 20), ("directional", 10)):

@@ -25,6 +25,7 @@ def summaries():
                 "n_cycles": 1000,
                 "B": 2e-4 * (k + 1),
                 "se_B_hac": 3e-7,
+                "acc_harmonic_g": 0.3 + 0.1 * k,
                 "acc_max_g": 0.5 + 0.1 * k,
                 "contact_loss_percent": 5.0 + k,
             }
@@ -56,7 +57,8 @@ def test_text_layout_prints_frequency_once_per_group():
     assert first == ["20", "1", "1.5", "30", "1", "1.5", "40", "1", "1.5"]
     assert "621.57" in body[0] and "685.42" in body[8]
     assert "F joint" in lines[1] and "chi2 (paper)" in lines[1]
-    assert body[0].split()[-7:-5] == ["yes", "10"]
+    assert body[0].split()[-8:-6] == ["yes", "10"]
+    assert "acc harmonic (g)" in lines[1] and body[0].split()[-3:-1] == ["0.3", "0.5"]
 
 
 def test_csv_round_trip():

@@ -70,7 +70,7 @@ def test_one_run_prints_fits_and_writes_summary_and_figures(short_run, tmp_path,
     assert float(row["frequency_hz"]) == 30.0 and float(row["width_fraction"]) == 0.5
     assert row["n_cycles"] == "5" and row["law_error"] == ""
     assert np.isfinite(float(row["B"])) and float(row["se_B_hac"]) > 0 and float(row["se_A_hac"]) > 0
-    assert float(row["acc_median_g"]) > 0 and float(row["acc_amplitude_median_g"]) > 0
+    assert float(row["acc_median_g"]) > 0 and float(row["acc_harmonic_g"]) > 0
     assert row["joint_F"] == "" and "too short" in row["granger_error"]
     assert not (out / "table1.csv").exists()
     assert _is_png(out / "short_settlement.png") and _is_png(out / "short_contacts.png")
@@ -168,12 +168,12 @@ def test_B_acceleration_transition_on_synthetic_summaries(tmp_path):
     rng = np.random.default_rng(5)
     acc = np.linspace(0.4, 2.6, 12)
     B = np.where(acc < 1.4, 0.01 * acc, 0.014 + 0.2 * (acc - 1.4)) * 1e-3 + 1e-7 * rng.standard_normal(12)
-    summaries = [{"acc_median_g": a, "B": b, "se_B_hac": 2e-7, "width_fraction": 0.5} for a, b in zip(acc, B)]
-    summaries += [{"acc_median_g": a, "B": 0.02e-3 * a, "se_B_hac": 1e-7, "width_fraction": 1.0} for a in acc[:3]]
+    summaries = [{"acc_harmonic_g": a, "B": b, "se_B_hac": 2e-7, "width_fraction": 0.5} for a, b in zip(acc, B)]
+    summaries += [{"acc_harmonic_g": a, "B": 0.02e-3 * a, "se_B_hac": 1e-7, "width_fraction": 1.0} for a in acc[:3]]
     fits = figures.transition_fits(summaries)
     assert isinstance(fits[0.5], TransitionFit) and abs(fits[0.5].breakpoint - 1.4) < 0.05
     assert isinstance(fits[1.0], str) and "needs 4" in fits[1.0]
-    assert "partially confined" in _format_transition(0.5, fits[0.5], "acc_median_g")
+    assert "partially confined" in _format_transition(0.5, fits[0.5], "acc_harmonic_g")
     fig = figures.plot_B_acceleration(summaries, fits=fits)
     labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert any(lab.startswith("hinge: a_c = 1.4") for lab in labels)
@@ -183,7 +183,7 @@ def test_B_acceleration_transition_on_synthetic_summaries(tmp_path):
     steps = figures.transition_fits(summaries, model="step")
     assert 1.4 < steps[0.5].threshold < 2.2 and steps[0.5].level_above > steps[0.5].level_below
     assert "needs 4" in steps[1.0]
-    line = _format_transition(0.5, steps[0.5], "acc_median_g")
+    line = _format_transition(0.5, steps[0.5], "acc_harmonic_g")
     assert line.startswith("   partially confined") and "step at" in line
     fig = figures.plot_B_acceleration(summaries, fits=fits, steps=steps)
     labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
@@ -193,7 +193,7 @@ def test_B_acceleration_transition_on_synthetic_summaries(tmp_path):
     # transition.csv: a row a group and model, the reason where a fit could not run
     from apps.analyze import _transition_rows, _write_csv
 
-    rows = _transition_rows(fits, steps, "acc_median_g")
+    rows = _transition_rows(fits, steps, "acc_harmonic_g")
     assert [(r["width_fraction"], r["model"]) for r in rows] == [
         (0.5, "hinge"), (1.0, "hinge"), (0.5, "step"), (1.0, "step")]
     assert rows[0]["acc_c_g"] == fits[0.5].breakpoint and rows[0]["n_runs"] == 12

@@ -134,7 +134,7 @@ def test_the_printed_summary_agrees_with_the_recording(run, tmp_path_factory):
     text = printed_summary(tmp_path_factory, *SHORT)
     lines = {ln[:17].strip(): ln[17:] for ln in text.splitlines() if len(ln) > 17}
     for key in ("scene", "deposition", "bed height", "solid fraction", "coordination",
-                "max overlap", "cycles", "final settlement", "log law", "peak accel.",
+                "max overlap", "cycles", "final settlement", "log law", "acceleration",
                 "contact loss", "time taken", "code", "recording"):
         assert key in lines, (key, text)
     assert lines["scene"].startswith("quick (seed 7, 40 grains)")

@@ -35,14 +35,14 @@ TOL_ANGLE = 1e-7  # rad
 KINDS = {FLOOR: "floor", WALL: "wall", SYMMETRY: "symmetry", SLEEPER: "sleeper"}
 
 
-def scene(integrator, sliding, symmetry_dashpot=True):
+def scene(integrator, sliding, symmetry_dashpot=True, extra=()):
     return load_scene(None, [
         f"grains.count={N}", "grains.r_min=0.004", "grains.r_max=0.006", "seed=3",
         "container.width=0.036", "container.height=0.1", "record.openings=false",
         "contact.friction=on", "contact.mu=0.3", "contact.mu_wall=0.4",
         f"solver.integrator={integrator}", f"contact.sliding={sliding}",
         f"contact.symmetry_dashpot={str(symmetry_dashpot).lower()}",
-        "sleeper.mass=2", "load.F0=20"])
+        "sleeper.mass=2", "load.F0=20", *extra])
 
 
 def dropped(sim, x, angle, body):
@@ -63,10 +63,14 @@ def dropped(sim, x, angle, body):
     return np.array(y_out)
 
 
-def start(integrator, sliding, symmetry_dashpot=True):
+def start(integrator, sliding, symmetry_dashpot=True, cyclic_form=None):
     """The engine and the reference at the same state: grains dropped in two rows and one
-    on top, thrown towards the walls and down, the sleeper 0.5 mm above them, falling."""
-    sc = scene(integrator, sliding, symmetry_dashpot)
+    on top, thrown towards the walls and down, the sleeper 0.5 mm above them, falling;
+    under the static load ``F0``, or with ``cyclic_form`` under the cyclic load of that
+    ``load.form`` (``tests/test_load_forms.py``)."""
+    extra = () if cyclic_form is None else (
+        f"load.form={cyclic_form}", "load.dF=60", "load.frequency=250")
+    sc = scene(integrator, sliding, symmetry_dashpot, extra)
     sim = Simulation(sc)
     g = sim.states[0].grains
     rng = np.random.default_rng(1)
@@ -79,7 +83,8 @@ def start(integrator, sliding, symmetry_dashpot=True):
     pos = np.stack([x, dropped(sim, x, angle, g["vertices"])], axis=1)
     sim.set_state(0, pos, angle, vel, omega)
     v_sleeper = -0.3
-    sim.set_sleeper(0, sim.outlines(0)[:, :, 1].max() + 5e-4, v=v_sleeper, load="static")
+    sim.set_sleeper(0, sim.outlines(0)[:, :, 1].max() + 5e-4, v=v_sleeper,
+                    load="static" if cyclic_form is None else "cyclic")
     P = sim.params[0]
     ref = ReferenceDEM(
         body=g["vertices"], mass=g["mass"], inertia=g["inertia"], width=sc.container.width,
@@ -89,7 +94,8 @@ def start(integrator, sliding, symmetry_dashpot=True):
         gear_values=sc.solver.gear_values, symmetry_dashpot=sc.contact.symmetry_dashpot,
         sleeper=dict(x0=P[Engine.P_SLEEPER_XL], x1=P[Engine.P_SLEEPER_XR],
                      height=P[Engine.P_SLEEPER_H], mass=sc.sleeper.mass, F0=sc.load.F0,
-                     dF=sc.load.dF, omega=P[Engine.P_OMEGA], cyclic=False))
+                     dF=sc.load.dF, omega=P[Engine.P_OMEGA], cyclic=cyclic_form is not None,
+                     form=cyclic_form or "sine"))
     snap = sim.snapshot(0)
     ref.q[:, :2], ref.q[:, 2], ref.v[:] = snap.pos, snap.angle, snap.vel
     ref.s[0], ref.s[1], ref.time = snap.sleeper_y, v_sleeper, snap.time

@@ -366,7 +366,8 @@ def test_quick_preset_on_two_workers_then_resume(tmp_path, capsys):
     assert all(r["status"] == "completed" and r["error"] == "" for r in rows)
     assert [r["load.frequency"] for r in rows] == ["20.0", "20.0", "40.0", "40.0"]
     assert all(r["n_cycles"] == "3" and float(r["B"]) > 0 and float(r["se_B_hac"]) >= 0
-               and float(r["acc_max_g"]) > 0 and r["contact_loss_percent"] != ""
+               and float(r["acc_max_g"]) > 0 and 0 < float(r["acc_harmonic_g"]) < float(r["acc_max_g"])
+               and r["contact_loss_percent"] != ""
                and float(r["wall_time_s"]) > 0 for r in rows)
     assert all(r["setup_damped"] == "False" for r in rows)  # off: the scene asks for none
     assert all(r["granger_error"] for r in rows)  # 3 cycles: too few, and the row says why

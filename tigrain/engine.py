@@ -86,7 +86,10 @@ ACC_CHANNELS = ("int_y", "int_permanent", "int_contacts", "peak_abs_a", "peak_a"
 AC = {name: k for k, name in enumerate(ACC_CHANNELS)}
 ACC_STRIDE = 16  # row length of Engine.acc (a multiple of a cache line)
 SCENE_PAD = 1024  # loop iterations a scene in the batch kernels (see Engine.advance)
-N_PARAMS = 26  # length of a scene's row of run-time parameters (Engine.P_*)
+N_PARAMS = 27  # length of a scene's row of run-time parameters (Engine.P_*)
+#: ``load.form`` -> its code in ``Engine.P_LOAD_FORM`` (0 is the printed sine: a checkpoint
+#: written before the key existed reads back as a sine load).
+LOAD_FORMS = {"sine": 0, "haversine": 1, "clipped": 2}
 
 
 @dataclass(frozen=True)
@@ -223,7 +226,7 @@ class Engine:
     P_DT, P_KN, P_KT, P_MU, P_MU_WALL, P_ALPHA_N, P_ALPHA_T, P_GX, P_GY, P_WIDTH, \
         P_HEIGHT, P_F0, P_DF, P_OMEGA, P_LOAD_ON, P_SLEEPER_ON, P_SLEEPER_MASS, \
         P_SLEEPER_XL, P_SLEEPER_XR, P_SLEEPER_H, P_SKIN, P_CELL, P_MAX_DEPTH, \
-        P_PERM_AGE, P_EVENTS_ON, P_DAMP = range(26)
+        P_PERM_AGE, P_EVENTS_ON, P_DAMP, P_LOAD_FORM = range(N_PARAMS)
 
     # ==================================================================================
     # physics building blocks (ti.func) — shared by every schedule
@@ -949,11 +952,22 @@ class Engine:
 
     @ti.func
     def load_force(self, s, t):
-        """Downward force on the sleeper ``F0 + dF sin(omega t)`` while the load is on, N."""
+        """Downward force on the sleeper while the load is on, N, by ``load.form``
+        (``LOAD_FORMS``): ``F0 + dF sin(omega t)`` (sine), ``F0 + dF (1 - cos(omega t)) / 2``
+        (haversine) or ``max(0, F0 + dF sin(omega t))`` (clipped); ``F0`` under the static
+        load (docs/model.md, "The load")."""
         F = 0.0
         if self.param[s, Engine.P_LOAD_ON] > 0.0:
-            F = self.param[s, Engine.P_F0] + self.param[s, Engine.P_DF] * ti.sin(
-                self.param[s, Engine.P_OMEGA] * t)
+            F0 = self.param[s, Engine.P_F0]
+            dF = self.param[s, Engine.P_DF]
+            wt = self.param[s, Engine.P_OMEGA] * t
+            form = self.param[s, Engine.P_LOAD_FORM]
+            if form == 1.0:
+                F = F0 + 0.5 * dF * (1.0 - ti.cos(wt))
+            else:
+                F = F0 + dF * ti.sin(wt)
+                if form == 2.0:
+                    F = ti.max(F, 0.0)
         elif self.param[s, Engine.P_SLEEPER_ON] > 0.0:
             F = self.param[s, Engine.P_F0]
         return F

@@ -137,7 +137,14 @@ class Sleeper:
 @dataclass(frozen=True)
 class Load:
     F0: float = _f(500.0, doc="static force, N", check=non_negative)
-    dF: float = _f(1500.0, doc="force amplitude, N", check=non_negative)
+    dF: float = _f(1500.0, doc="force amplitude, N: the sine's amplitude, the haversine's "
+                               "swing from F0 to its peak F0 + dF", check=non_negative)
+    form: str = _f("haversine",
+                   doc="the cyclic load F(t): 'sine' F0 + dF sin(wt) as printed (pulls the "
+                       "sleeper up when dF > F0); 'haversine' F0 + dF (1 - cos(wt)) / 2 "
+                       "(starts at F0, peaks at F0 + dF, never below F0); 'clipped' "
+                       "max(0, F0 + dF sin(wt)). A reading of the paper: docs/model.md",
+                   check=one_of("sine", "haversine", "clipped"))
     frequency: float = _f(30.0, doc="loading frequency, Hz", check=positive)
     cycles: int = _f(1000, doc="number of load cycles", check=non_negative)
 

@@ -36,7 +36,7 @@ from .scene import Scene, scene_to_flat
 from .simulation import Observer, Simulation
 
 #: Keys that no phase before the load cycles reads: runs differing in them share a set-up.
-SETUP_FREE_KEYS = ("name", "load.dF", "load.frequency", "load.cycles")
+SETUP_FREE_KEYS = ("name", "load.dF", "load.frequency", "load.form", "load.cycles")
 
 #: Format of a stored set-up (the pickle's layout).
 SETUP_FORMAT = 1

@@ -7,7 +7,9 @@
 3. The sleeper is placed on the free surface (its bottom ``sleeper.drop_height`` above
    the highest grain under it) and carries ``F0`` until the same criterion holds, with
    the sleeper's speed also below ``protocol.v_max``.
-4. ``N`` cycles of ``F0 + dF sin(2 pi f t)``; the time step is shortened (by less than
+4. ``N`` cycles of the load ``F(t)`` of ``load.form`` (the printed ``F0 + dF sin(2 pi f
+   t)``, or the haversine ``F0 + dF (1 - cos(2 pi f t)) / 2`` that never drops below
+   ``F0``, or the sine clipped at 0: docs/model.md); the time step is shortened (by less than
    one part in ``steps_per_sample``) so that one sample interval holds a whole number of
    steps and a cycle exactly ``record.samples_per_cycle`` samples.
 
@@ -26,8 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import runtime
-from .engine import (AC, CH, FAILURES, FLOOR, SLEEPER, SYMMETRY, WALL, BOUNDARY_NAMES,
-                     Engine, Layout, N_PARAMS, cell_grid)
+from .engine import (AC, CH, FAILURES, FLOOR, LOAD_FORMS, SLEEPER, SYMMETRY, WALL,
+                     BOUNDARY_NAMES, Engine, Layout, N_PARAMS, cell_grid)
 from .errors import SceneError, SimulationError
 from .packing import grain_set, lattice_positions
 from .scene import G, Scene, compile_key
@@ -286,6 +288,7 @@ class Simulation:
         P[E.P_WIDTH], P[E.P_HEIGHT] = sc.container.width, sc.container.height
         P[E.P_F0], P[E.P_DF] = sc.load.F0, sc.load.dF
         P[E.P_OMEGA] = 2.0 * math.pi * sc.load.frequency
+        P[E.P_LOAD_FORM] = LOAD_FORMS[sc.load.form]
         if load_on is not None:
             P[E.P_LOAD_ON] = load_on
             P[E.P_EVENTS_ON] = load_on
@@ -355,7 +358,8 @@ class Simulation:
 
     def set_sleeper(self, s: int, y: float, v: float = 0.0, load: str = "static") -> None:
         """Put the sleeper's bottom at ``y`` (m) moving at ``v`` (m/s); ``load`` is 'static'
-        (F0), 'cyclic' (F0 + dF sin wt from the current time) or 'none' (gravity only)."""
+        (F0), 'cyclic' (the load of ``load.form`` from the current time) or 'none' (gravity
+        only)."""
         e = self.engine
         for fld, value in ((e.sleeper_q, y), (e.sleeper_v, v), (e.sleeper_a, -G)):
             arr = fld.to_numpy()
@@ -831,7 +835,9 @@ def read_state(path, n_scenes: int | None = None
         fields = {k[6:]: data[k] for k in data.files if k.startswith("field_")}
         params = data["params"].copy()
     if params.shape[1] < N_PARAMS:  # written before the later parameters: they are off
-        params = np.pad(params, ((0, 0), (0, N_PARAMS - params.shape[1])))
+        params = np.pad(params, ((0, 0), (0, N_PARAMS - params.shape[1])))  # (a sine load)
+        if "param" in fields:  # the engine's copy of the same rows
+            fields["param"] = params.astype(fields["param"].dtype)
     if n_scenes is not None and len(meta["host"]) != n_scenes:
         raise SimulationError(f"checkpoint {path} holds {len(meta['host'])} scenes, "
                               f"this run has {n_scenes}")

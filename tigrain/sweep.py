@@ -416,7 +416,8 @@ def check_recording(spec: RunSpec):
 SUMMARY_COLUMNS = (
     "frequency_hz", "dF_N", "F0_N", "width_fraction", "grains_count", "cycles_planned",
     "n_cycles", "stop_reason",
-    "B", "se_B_hac", "r2", "acc_max_g", "acc_median_g", "contact_loss_percent",
+    "B", "se_B_hac", "r2", "acc_harmonic_g", "acc_max_g", "acc_median_g",
+    "contact_loss_percent",
     "lags", "alpha",
     "joint_F", "joint_df", "joint_critical", "joint_reject",
     "directional_F", "directional_df", "directional_critical", "directional_reject",
@@ -544,7 +545,7 @@ def _fmt(x: Any, spec: str, scale: float = 1.0) -> str:
 
 def format_rows(rows: Sequence[Mapping[str, Any]]) -> str:
     """A short fixed-width table of the rows: status, B, acceleration, contact loss, Granger."""
-    headers = ["run", "status", "N", "B (mm)", "se_hac", "acc max (g)", "loss (%)",
+    headers = ["run", "status", "N", "B (mm)", "se_hac", "acc harm. (g)", "loss (%)",
                "F joint", "crit", "rej", "F z->h", "crit", "rej", "wall (s)"]
 
     def flag(x):
@@ -552,7 +553,7 @@ def format_rows(rows: Sequence[Mapping[str, Any]]) -> str:
 
     cells = [[str(r["run_id"]), str(r["status"]), _fmt(r.get("n_cycles"), ".0f"),
               _fmt(r.get("B"), ".4g", 1e3), _fmt(r.get("se_B_hac"), ".2g", 1e3),
-              _fmt(r.get("acc_max_g"), ".3g"), _fmt(r.get("contact_loss_percent"), ".3g"),
+              _fmt(r.get("acc_harmonic_g"), ".3g"), _fmt(r.get("contact_loss_percent"), ".3g"),
               _fmt(r.get("joint_F"), ".2f"), _fmt(r.get("joint_critical"), ".2f"),
               flag(r.get("joint_reject")), _fmt(r.get("directional_F"), ".2f"),
               _fmt(r.get("directional_critical"), ".2f"), flag(r.get("directional_reject")),
@@ -883,7 +884,8 @@ class SweepProgress:
         else:
             self.done += 1
             b = row.get("B")
-            what = (f"B = {_fmt(b, '.4g', 1e3)} mm, acc max {_fmt(row.get('acc_max_g'), '.3g')} g"
+            what = (f"B = {_fmt(b, '.4g', 1e3)} mm, acc harmonic "
+                    f"{_fmt(row.get('acc_harmonic_g'), '.3g')} g"
                     if b is not None else "completed")
         wall = row.get("wall_time_s")
         self._postfix()

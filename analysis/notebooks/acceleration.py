@@ -22,13 +22,12 @@
 # Inputs (environment): `TIGRAIN_RUNS` (folder or files, separated by `:`; default
 # `runs/`), `TIGRAIN_FIGURES` (default `figures/` next to the first run), `TIGRAIN_SMOKE=1`
 # (quick pass: at most 6 runs), `TIGRAIN_N_MIN` (log-law window start, default 1),
-# `TIGRAIN_ACC` (`acc_median_g` default, `acc_max_g` or `acc_amplitude_median_g`).
+# `TIGRAIN_ACC` (`acc_harmonic_g` default, the load-frequency amplitude; `acc_median_g` or
+# `acc_max_g`, the raw peak |a|).
 
 # %%
 import os
 from pathlib import Path
-
-import numpy as np
 
 from analysis import figures
 from analysis.notebook import figures_dir, recording_paths, smoke
@@ -39,7 +38,7 @@ from analysis.summary import summarize_run
 SMOKE = smoke()
 RUNS = os.environ.get("TIGRAIN_RUNS", "runs")
 N_MIN = float(os.environ.get("TIGRAIN_N_MIN", "1"))
-ACC = os.environ.get("TIGRAIN_ACC", "acc_median_g")
+ACC = os.environ.get("TIGRAIN_ACC", "acc_harmonic_g")
 
 
 
@@ -51,12 +50,7 @@ if SMOKE:
 FIGURES = figures_dir(paths)
 runs = [load_run(p) for p in paths]
 
-summaries = []
-for run in runs:
-    s = summarize_run(run, n_min=N_MIN)
-    _, amp = figures.cycle_series(run, "/cycles/acceleration_amplitude")
-    s["acc_amplitude_median_g"] = float(np.median(amp)) if amp.size else None
-    summaries.append(s)
+summaries = [summarize_run(run, n_min=N_MIN) for run in runs]
 print(f"{len(runs)} run(s); figures to {FIGURES}")
 
 # %% [markdown]
@@ -120,7 +114,8 @@ def num(x, spec="g", unit=""):
 
 for s in sorted(summaries, key=lambda s: (s.get("dF_N") or 0.0, s.get("frequency_hz") or 0.0)):
     print(f"f = {num(s['frequency_hz'])} Hz, dF = {num(s['dF_N'])} N, width {num(s['width_fraction'])}: "
-          f"peak {num(s['acc_median_g'], '.3g', ' g')} (median), loss {num(s['contact_loss_percent'], '.3g', ' %')}")
+          f"acceleration {num(s['acc_harmonic_g'], '.3g', ' g')} at the load frequency "
+          f"(peak |a| {num(s['acc_median_g'], '.3g', ' g')}), loss {num(s['contact_loss_percent'], '.3g', ' %')}")
 pair = {s["frequency_hz"]: s for s in summaries
         if s.get("dF_N") is not None and abs(s["dF_N"] - 1500.0) < 1e-6 and s.get("width_fraction") == 0.5}
 if 20.0 in pair and 40.0 in pair and None not in (pair[20.0]["contact_loss_percent"], pair[40.0]["contact_loss_percent"]):
