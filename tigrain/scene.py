@@ -127,7 +127,8 @@ class Sleeper:
     enabled: bool = _f(True, compile=True, doc="place a sleeper on the bed")
     width_fraction: float = _f(0.5, doc="sleeper width / R: 0.5 partially, 1 fully confined",
                                check=fraction_open)
-    mass: float = _f(100.0, doc="sleeper mass m_s, kg (docs/calibration.md)", check=positive)
+    mass: float = _f(6.0, doc="sleeper mass m_s, kg: a steel slab of the partially confined "
+                              "sleeper's size (docs/calibration.md)", check=positive)
     height: float = _f(0.02, doc="sleeper thickness (drawing and contact box), m",
                        check=positive)
     drop_height: float = _f(0.0, doc="gap between the bed top and the sleeper at placement, m",
