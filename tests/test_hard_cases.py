@@ -28,11 +28,17 @@ BASE = ("record.energy=true", "contact.friction=on", "load.cycles=3")
 
 #: case -> overrides (run-time keys only: the batch shares one compilation)
 CASES = {
-    # the largest amplitude on the calibrated 100 kg sleeper: pulled up by dF - F0 - m g
+    # the printed sine's largest amplitude on a 100 kg sleeper: pulled up by dF - F0 - m g
     # = 1.9 kN, it leaves the bed in every cycle after the first and lands again
     "60 Hz, dF 3 kN: lift-off and landing every cycle": (
-        "load.frequency=60", "load.dF=3000", "sleeper.mass=100"),
-    "20 Hz, dF 3 kN": ("load.frequency=20", "load.dF=3000", "sleeper.mass=100"),
+        "load.frequency=60", "load.dF=3000", "sleeper.mass=100", "load.form=sine"),
+    "20 Hz, dF 3 kN": ("load.frequency=20", "load.dF=3000", "sleeper.mass=100",
+                       "load.form=sine"),
+    # the default form's largest load of the paper's grid on the calibrated 6 kg sleeper:
+    # it presses from F0 = 0.5 kN to 3.5 kN and never leaves the bed (docs/model.md: it
+    # stays on while the acceleration amplitude is below g + F0 / m_s, 9.5 g)
+    "haversine 40 Hz, dF 3 kN, 6 kg": ("load.frequency=40", "load.dF=3000", "load.F0=500",
+                                       "sleeper.mass=6", "load.form=haversine"),
     # frictionless grains creep under the sleeper: the static phase ends on looser terms
     "no friction": ("contact.mu=0", "contact.mu_wall=0", "protocol.v_rms=0.05",
                     "protocol.v_max=0.5"),
@@ -76,6 +82,16 @@ def test_hard_case_is_stable_and_balances(batch, k):
     name = list(CASES)[k]
     # a 100 kg sleeper landing after a flight: 1.5 % (60 Hz) and 5.4 % (20 Hz) measured
     check_case(name, scenes[k], obs.channels(k), max_overlap=0.08 if "3 kN" in name else 0.01)
+
+
+def test_haversine_case_never_leaves_the_bed(batch):
+    """The default form's hard case: the sleeper carries the bed's force at every sample."""
+    scenes, obs, _ = batch
+    k = list(CASES).index("haversine 40 Hz, dF 3 kN, 6 kg")
+    sc, ch = scenes[k], obs.channels(k)
+    support = sc.sleeper.mass * (ch["sleeper_a"] + G) + ch["force"]
+    assert ch["force"].min() >= sc.load.F0 * (1 - 1e-12)
+    assert support.min() > 0.05 * sc.load.F0, support.min()
 
 
 def test_lift_off_case_flies_and_lands(batch):
