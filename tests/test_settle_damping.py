@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from conftest import bed_scene, rectangle
-from tigrain.engine import Engine
+from tigrain.engine import N_PARAMS, Engine
 from tigrain.errors import SceneError
 from tigrain.scene import G, load_scene
 from tigrain.simulation import Simulation, read_state
@@ -119,7 +119,8 @@ def test_a_damping_that_would_never_act_is_refused():
 
 def test_a_checkpoint_written_before_the_damping_reads_with_it_off(tmp_path):
     """A checkpoint's parameter rows written with fewer parameters (25, before
-    ``P_DAMP``) come back padded with zeros: the later parameters off."""
+    ``P_DAMP``) come back padded with zeros: the later parameters off (the damping, and
+    ``P_LOAD_FORM`` at 0, the sine, which every load was before that key)."""
     sc = load_scene(None, list(DAMPED))
     sim = Simulation(sc, shapes=[np.stack([rectangle(8e-3, 4e-3), rectangle(12e-3, 6e-3)])])
     path = tmp_path / "state.npz"
@@ -130,8 +131,8 @@ def test_a_checkpoint_written_before_the_damping_reads_with_it_off(tmp_path):
     content["params"] = content["params"][:, :Engine.P_DAMP]
     np.savez(path, **content)
     _, _, params = read_state(path, 1)
-    assert params.shape == (1, Engine.P_DAMP + 1)
-    assert params[0, Engine.P_DAMP] == 0.0
+    assert params.shape == (1, N_PARAMS)
+    assert params[0, Engine.P_DAMP] == 0.0 and params[0, Engine.P_LOAD_FORM] == 0.0
     np.testing.assert_array_equal(params[0, :Engine.P_DAMP], sim.params[0, :Engine.P_DAMP])
 
 

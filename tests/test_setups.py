@@ -27,12 +27,14 @@ def scene(*changes):
 
 def test_the_key_ignores_the_load_cycles_keys_only():
     base = setup_key(scene())
-    for same in (("load.dF=120",), ("load.frequency=40",), ("load.cycles=9",), ("name=x",)):
+    for same in (("load.dF=120",), ("load.frequency=40",), ("load.cycles=9",), ("name=x",),
+                 ("load.form=sine",)):
         assert setup_key(scene(*same)) == base, same
     for other in (("seed=8",), ("load.F0=160",), ("sleeper.width_fraction=1.0",),
                   ("solver.dt=1e-6",), ("contact.mu=0.5",), ("record.deposition_frames=4",)):
         assert setup_key(scene(*other)) != base, other
-    assert set(SETUP_FREE_KEYS) == {"name", "load.dF", "load.frequency", "load.cycles"}
+    assert set(SETUP_FREE_KEYS) == {"name", "load.dF", "load.frequency", "load.form",
+                                    "load.cycles"}
 
 
 @pytest.fixture(scope="module")
