@@ -173,11 +173,12 @@ class Solver:
                                    check=in_range(4, 128))
     max_overlap: float = _f(0.1, doc="overlap / r_min that stops the run as unstable",
                             check=positive)
-    # The critical step is one contact's; a grain with several contacts vibrates faster. At
-    # 0.45 x critical the energy balance of a loaded quick.toml bed failed by 87 % of the
-    # energy put through (c_n = 1000; 22 % at c_n = 1); at 0.225 x it closed to 0.07 %
-    # (0.03 %): benchmarks/stability.py, docs/model.md.
-    dt_safety: float = _f(0.25, doc="fraction of the critical step allowed",
+    # The critical step is one contact's; a grain with several contacts vibrates faster.
+    # 0.2 x critical is 4.26e-6 s for the presets: a paired study of 20 beds found the loaded
+    # bed's first cycle off the converged run by 0.38-0.48 % of its motion at 1e-6 to
+    # 4e-6 s and by 4.8 % at 5e-6 s (0.23 x critical): docs/performance.md, "Speed
+    # against error"; the energy balance: docs/model.md, "Time step".
+    dt_safety: float = _f(0.2, doc="fraction of the critical step allowed",
                           check=fraction_open)
 
 
