@@ -212,7 +212,8 @@ def first_cycle_trajectory(y1: np.ndarray, variants: list[list[str]], names: lis
         print(f"| {row['label']} | {1e6 * e:.4f} | {e / scale:.3%} | {order} |")
 
 
-def report(study: dict, h: np.ndarray, json_path: Path | None, plot: Path | None) -> None:
+def report(study: dict, h: np.ndarray, json_path: Path | None, plot: Path | None,
+           trend_max_dt: float | None = None) -> None:
     """Print the tables (and write the JSON and the plot) of an ensemble study."""
     variants, seeds, cycles = study["variants"], study["seeds"], study["cycles"]
     names = [label(v) for v in variants]
@@ -274,16 +275,23 @@ def report(study: dict, h: np.ndarray, json_path: Path | None, plot: Path | None
                   f"{1e6 * d1:.3f} | {d1 / first_ref.mean():.2%} |")
         dts = [time_step(v) for v in variants]
         if None not in dts and len(dts) > 2:
-            span = dts[0] - dts[-1]
-            print(f"\nTrend in the time step over all {len(dts)} steps, each bed its own "
-                  f"level: {names[0]} against {names[-1]}, from the fitted slope:")
-            for what, x, mean in (("final settlement", h[:, :, -1], h_ref.mean()),
-                                  ("B", np.array([st["B"] for st in stats]), ref["B_mean"])):
-                slope, se = dt_trend(x, dts)
-                print(f"- {what}: {1e3 * slope * span:+.3f} +- {1e3 * se * span:.3f} mm "
-                      f"({slope * span / mean:+.1%} +- {se * span / mean:.1%})")
-                rows[0][f"trend_{what.replace(' ', '_')}_mm"] = [1e3 * slope * span,
-                                                                 1e3 * se * span]
+            use = [k for k, dt in enumerate(dts) if trend_max_dt is None or dt <= trend_max_dt]
+            which = (f"all {len(dts)} steps" if len(use) == len(dts) else
+                     f"the {len(use)} steps up to {trend_max_dt:g} s")
+            for k in use[:-1]:  # each step under test against the reference, by the trend
+                span = dts[k] - dts[-1]
+                print(f"\nTrend in the time step over {which}, each bed its own level: "
+                      f"{names[k]} against {names[-1]}, from the fitted slope:")
+                for what, x, mean in (("final settlement", h[use, :, -1], h_ref.mean()),
+                                      ("B", np.array([stats[j]["B"] for j in use]),
+                                       ref["B_mean"])):
+                    slope, se = dt_trend(x, [dts[j] for j in use])
+                    print(f"- {what}: {1e3 * slope * span:+.3f} +- {1e3 * se * span:.3f} mm "
+                          f"({slope * span / mean:+.1%} +- {se * span / mean:.1%}; two "
+                          f"standard errors {(slope - 2 * se) * span / mean:+.1%} to "
+                          f"{(slope + 2 * se) * span / mean:+.1%})")
+                    rows[k][f"trend_{what.replace(' ', '_')}_mm"] = [1e3 * slope * span,
+                                                                     1e3 * se * span]
         if "y1" in study:
             first_cycle_trajectory(study["y1"], variants, names, rows)
     if json_path:
@@ -345,6 +353,9 @@ def main(argv: list[str] | None = None) -> int:
                          "variant: statically loaded (default) or only deposited")
     ap.add_argument("--combine", type=Path, nargs="+", metavar="JSON",
                     help="join the --json outputs of parts of one study instead of running")
+    ap.add_argument("--trend-max-dt", type=float, metavar="DT",
+                    help="fit the trend in the time step over the steps up to DT only (a "
+                         "step past the integrator's range would bend it)")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--plot", type=Path)
     args = ap.parse_args(argv)
@@ -368,7 +379,7 @@ def main(argv: list[str] | None = None) -> int:
                  "variants": variants, "same_beds": args.same_beds, "seeds": seeds,
                  "skipped_seeds": args.skip_seeds, "wall_s": wall, "y1": y1,
                  "a_peak_g": a_peak.tolist(), "damped_seeds": damped}
-    report(study, h, args.json, args.plot)
+    report(study, h, args.json, args.plot, args.trend_max_dt)
     return 0
 
 
