@@ -34,7 +34,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
 from .causality import GrangerResult, design_matrices
-from .fields import MapGrid, default_cell
+from tigrain.io.fields import MapGrid, default_cell
 from .io import Field
 from .settlement import LawFit, StepFit, TransitionFit, fit_log_law, fit_step, fit_transition
 from .summary import cycle_series

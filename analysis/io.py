@@ -1,7 +1,8 @@
 """Read tigrain recordings (``.rrd``) back into numpy arrays and tables.
 
-Needs only rerun-sdk, pyarrow and numpy: no Taichi and no tigrain engine, so a notebook on a
-machine without the project can read runs. The layout it reads is the recording contract
+Needs only rerun-sdk, pyarrow and numpy, and the contract's names from
+:mod:`tigrain.io.schema` (constants): no Taichi and no engine, so a notebook reads runs
+without starting a simulation. The layout it reads is the recording contract
 (``docs/recording.md``); the schema versions it understands are :data:`SUPPORTED_SCHEMA_VERSIONS`.
 
 Entry points:
@@ -33,21 +34,15 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import rerun as rr
 
-#: Schema versions this reader understands (see docs/recording.md).
-SUPPORTED_SCHEMA_VERSIONS: tuple[int, ...] = (1,)
+from tigrain.io.schema import (APPLICATION_ID, CYCLE_PATHS, DRAWN_PATHS, LIST_COMPONENT_TYPE,
+                               NONE_KEYS_COMPONENT, PATH_FIELDS, PATH_LOG, PATH_OPENINGS,
+                               PATH_POSE, PATH_SCENE, PATH_SHAPE, PATH_SLEEPER, PATH_WALLS,
+                               PATH_CONTACTS, PATH_GRAINS, PROPERTIES_PATH, RESERVED_PROPERTIES,
+                               SAMPLE_PATHS, SUPPORTED_SCHEMA_VERSIONS, TIMELINE_CYCLE,
+                               TIMELINE_TIME)
 
-#: Application id of every tigrain recording.
-APPLICATION_ID = "tigrain"
-
-_LIST_COMPONENT_TYPE = "tigrain.List"
-_NONE_KEYS = "tigrain.none_keys"
 _ROW_ID = "rerun.controls.RowId"
-_PROPERTIES = "/__properties"
-_RESERVED_PROPERTIES = ("scene", "tigrain_version", "schema_version", "stop_reason", "ok", "provenance")
 _SCALARS = "Scalars:scalars"
-
-# Entities whose data is float32 drawing only; read on demand, not by load_run.
-_DRAWN = ("/world/grains", "/world/contacts")
 
 
 class RecordingReadError(ValueError):
@@ -197,7 +192,7 @@ def _plain(value: Any, f: pa.Field) -> Any:
     """A static component's list value as a Python value (scalar unless tagged as a list)."""
     items = value.as_py()
     ctype = (f.metadata or {}).get(b"rerun:component_type", b"").decode()
-    if ctype == _LIST_COMPONENT_TYPE:
+    if ctype == LIST_COMPONENT_TYPE:
         return list(items)
     if isinstance(items, list) and len(items) == 1:
         return items[0]
@@ -205,9 +200,9 @@ def _plain(value: Any, f: pa.Field) -> Any:
 
 
 def _plain_dict(merged: dict[str, tuple[Any, pa.Field]]) -> dict[str, Any]:
-    out = {name: _plain(v, f) for name, (v, f) in merged.items() if name != _NONE_KEYS}
-    if _NONE_KEYS in merged:
-        for key in merged[_NONE_KEYS][0].as_py():
+    out = {name: _plain(v, f) for name, (v, f) in merged.items() if name != NONE_KEYS_COMPONENT}
+    if NONE_KEYS_COMPONENT in merged:
+        for key in merged[NONE_KEYS_COMPONENT][0].as_py():
             out[key] = None
     return out
 
@@ -297,13 +292,13 @@ def _read_properties(statics: dict[str, list[pa.RecordBatch]]) -> tuple[dict[str
     props: dict[str, Any] = {}
     scene: dict[str, Any] = {}
     for entity, batches in statics.items():
-        if entity == _PROPERTIES:
+        if entity == PROPERTIES_PATH:
             merged = _plain_dict(_merge_static(batches))
             for key, value in merged.items():
                 short = key.split(":", 1)[-1]
                 props[f"recording.{short}"] = value
-        elif entity.startswith(_PROPERTIES + "/"):
-            name = entity[len(_PROPERTIES) + 1 :]
+        elif entity.startswith(PROPERTIES_PATH + "/"):
+            name = entity[len(PROPERTIES_PATH) + 1 :]
             merged = _plain_dict(_merge_static(batches))
             if name == "scene":
                 scene = merged
@@ -365,7 +360,7 @@ class Run:
             self._timelines.setdefault(entity, set()).update(ch.timeline_names)
             if ch.is_static:
                 self._statics.setdefault(entity, []).append(ch.to_record_batch())
-            elif entity not in _DRAWN:
+            elif entity not in DRAWN_PATHS:
                 self._temporals.setdefault(entity, []).append(ch.to_record_batch())
         self.properties, self.scene = _read_properties(self._statics)
         self.schema_version = _check_identity(path, self.application_id, self.properties)
@@ -374,7 +369,7 @@ class Run:
         self.provenance: dict[str, Any] = dict(prov) if isinstance(prov, dict) else {}
         self.stop_reason: str | None = self.properties.get("stop_reason")
         self.ok: bool = bool(self.properties.get("ok", False)) and self.stop_reason is not None
-        scene_static = self._static_values("/scene", missing_ok=True, raw=True)
+        scene_static = self._static_values(PATH_SCENE, missing_ok=True, raw=True)
         text = scene_static.get("TextDocument:text")
         self.scene_toml: str = _plain(*text) if text else ""
 
@@ -388,7 +383,7 @@ class Run:
 
     def entities(self) -> list[str]:
         """Entity paths in the recording (recording properties excluded), sorted."""
-        return sorted(e for e in self._timelines if not e.startswith(_PROPERTIES))
+        return sorted(e for e in self._timelines if not e.startswith(PROPERTIES_PATH))
 
     def timelines(self, path: str) -> list[str]:
         """Timelines an entity has rows on (empty for a static-only entity)."""
@@ -401,7 +396,7 @@ class Run:
         return {
             k: v
             for k, v in self.properties.items()
-            if k not in _RESERVED_PROPERTIES and not k.startswith("recording.")
+            if k not in RESERVED_PROPERTIES and not k.startswith("recording.")
         }
 
     def _require(self, path: str) -> None:
@@ -422,14 +417,14 @@ class Run:
         key = (path, index)
         if key not in self._cache:
             self._require(path)
-            if path in _DRAWN:
+            if path in DRAWN_PATHS:
                 batches = [c.to_record_batch() for c in self._source.chunks(content=path) if not c.is_static]
             else:
                 batches = self._temporals.get(path, [])
             if not any(index in b.schema.names for b in batches):
                 other = sorted(self._timelines[path] - {"log_time"})
                 hint = f"; it is on {', '.join(other)}" if other else "; it has static data only"
-                if index == "time" and "cycle" in other:
+                if index == TIMELINE_TIME and TIMELINE_CYCLE in other:
                     hint += " (use cycle_series)"
                 raise KeyError(f"entity '{path}' has no rows on timeline '{index}'{hint}")
             self._cache[key] = _Temporal(path, batches, index)
@@ -443,12 +438,12 @@ class Run:
 
     def series(self, path: str) -> tuple[np.ndarray, np.ndarray]:
         """``(t, values)`` of a scalar entity on ``time``: float64 s and float64 values, sorted by t."""
-        tab = self._temporal(path, "time")
+        tab = self._temporal(path, TIMELINE_TIME)
         return tab.seconds, tab.scalars()
 
     def cycle_series(self, path: str) -> tuple[np.ndarray, np.ndarray]:
         """``(n, values)`` of a scalar entity on ``cycle``: int64 cycle indices and float64 values."""
-        tab = self._temporal(path, "cycle")
+        tab = self._temporal(path, TIMELINE_CYCLE)
         return tab.index_values.copy(), tab.scalars()
 
     def unit(self, path: str) -> str:
@@ -462,49 +457,49 @@ class Run:
     @property
     def settlement(self) -> tuple[np.ndarray, np.ndarray]:
         """``(t, h)``: sleeper settlement h(t), m (``/sleeper/settlement``)."""
-        return self.series("/sleeper/settlement")
+        return self.series(SAMPLE_PATHS["settlement"])
 
     @property
     def force(self) -> tuple[np.ndarray, np.ndarray]:
         """``(t, F)``: applied load, N (``/sleeper/force``)."""
-        return self.series("/sleeper/force")
+        return self.series(SAMPLE_PATHS["force"])
 
     @property
     def acceleration(self) -> tuple[np.ndarray, np.ndarray]:
         """``(t, a)``: sleeper acceleration, m/s2 up positive (``/sleeper/acceleration``)."""
-        return self.series("/sleeper/acceleration")
+        return self.series(SAMPLE_PATHS["sleeper_a"])
 
     @property
     def contact_count(self) -> tuple[np.ndarray, np.ndarray]:
         """``(t, count)``: active grain-grain contacts (``/contacts/count``)."""
-        return self.series("/contacts/count")
+        return self.series(SAMPLE_PATHS["contacts"])
 
     @property
     def permanent_contacts(self) -> tuple[np.ndarray, np.ndarray]:
         """``(t, z)``: contacts older than the age threshold (``/contacts/permanent``)."""
-        return self.series("/contacts/permanent")
+        return self.series(SAMPLE_PATHS["permanent"])
 
     @property
     def cycle_settlement(self) -> tuple[np.ndarray, np.ndarray]:
         """``(n, h)``: cycle-averaged settlement, m (``/cycles/settlement``)."""
-        return self.cycle_series("/cycles/settlement")
+        return self.cycle_series(CYCLE_PATHS["settlement"])
 
     @property
     def cycle_permanent_contacts(self) -> tuple[np.ndarray, np.ndarray]:
         """``(n, z)``: cycle-averaged permanent contacts (``/cycles/permanent_contacts``)."""
-        return self.cycle_series("/cycles/permanent_contacts")
+        return self.cycle_series(CYCLE_PATHS["permanent_contacts"])
 
     @property
     def cycle_peak_acceleration(self) -> tuple[np.ndarray, np.ndarray]:
         """``(n, a)``: peak sleeper acceleration per cycle, g (``/cycles/peak_acceleration``)."""
-        return self.cycle_series("/cycles/peak_acceleration")
+        return self.cycle_series(CYCLE_PATHS["peak_acceleration"])
 
     # ------------------------------------------------------------------ geometry
 
     def geometry(self) -> dict[str, float]:
         """Container and sleeper sizes, m: ``container_width``, ``container_height``, ``sleeper_width``, ``sleeper_height``."""
-        walls = self._static_values("/world/walls")
-        sleeper = self._static_values("/world/sleeper", missing_ok=True)
+        walls = self._static_values(PATH_WALLS)
+        sleeper = self._static_values(PATH_SLEEPER, missing_ok=True)
         out = {"container_width": float(walls["container_width"]), "container_height": float(walls["container_height"])}
         if "width" in sleeper:
             out["sleeper_width"] = float(sleeper["width"])
@@ -513,7 +508,7 @@ class Run:
 
     def grain_shapes(self) -> tuple[np.ndarray, np.ndarray]:
         """``(vertices (N, V, 2) float64 body frame, zero-padded; nverts (N,) int64)``."""
-        raw = self._static_values("/grains/shape", raw=True)
+        raw = self._static_values(PATH_SHAPE, raw=True)
         counts = _as_numpy(raw["counts"][0], np.int64)
         flat = _as_numpy(raw["vertices"][0], np.float64).reshape(-1, 2)
         capacity = int(_as_numpy(raw["capacity"][0], np.int64)[0]) if "capacity" in raw else int(counts.max(initial=0))
@@ -525,7 +520,7 @@ class Run:
 
     def grain_frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(t (F,) s, pos (F, N, 2) m, angle (F, N) rad)``, float64 exactly as logged; grain i at index i."""
-        tab = self._temporal("/grains/pose", "time")
+        tab = self._temporal(PATH_POSE, TIMELINE_TIME)
         x, n = tab.lists("x", np.float64)
         y, _ = tab.lists("y", np.float64)
         a, _ = tab.lists("angle", np.float64)
@@ -544,7 +539,7 @@ class Run:
         return tab.seconds, pos, ang
 
     def _grain_component(self, component: str, dtype: Any) -> tuple[np.ndarray, np.ndarray]:
-        tab = self._temporal("/grains/pose", "time")
+        tab = self._temporal(PATH_POSE, TIMELINE_TIME)
         if not tab.has(component):
             raise KeyError(f"/grains/pose in '{self.path}' has no '{component}' component (not logged)")
         v, n = tab.lists(component, dtype)
@@ -587,7 +582,7 @@ class Run:
 
     def drawn_grain_outlines(self) -> tuple[np.ndarray, list[list[np.ndarray]]]:
         """``(t (F,), strips)``: the float32 outlines drawn at ``/world/grains`` (closed: first vertex repeated)."""
-        tab = self._temporal("/world/grains", "time")
+        tab = self._temporal(PATH_GRAINS, TIMELINE_TIME)
         strips = tab.column("LineStrips2D:strips")
         frames = []
         for row in strips:
@@ -596,12 +591,12 @@ class Run:
 
     def sleeper_frames(self) -> tuple[np.ndarray, np.ndarray]:
         """``(t (F,) s, y (F,) m)``: height of the sleeper's bottom face in each frame, float64 exactly."""
-        tab = self._temporal("/world/sleeper", "time")
+        tab = self._temporal(PATH_SLEEPER, TIMELINE_TIME)
         return tab.seconds, tab.scalars("y")
 
     def contact_frames(self) -> tuple[np.ndarray, list[np.ndarray]]:
         """``(t (F,), segments)``: per frame an (M, 2, 2) array of contact-network segments, m (float32 precision)."""
-        tab = self._temporal("/world/contacts", "time")
+        tab = self._temporal(PATH_CONTACTS, TIMELINE_TIME)
         flat, lengths = tab.lists("LineStrips2D:strips", np.float64)
         # Each strip has 2 points; lengths counts strips per row.
         segments = flat.reshape(-1, 2, 2)
@@ -616,9 +611,9 @@ class Run:
         Empty arrays when the run recorded no openings. Pair ids ``>= N`` are boundaries
         (N floor, N+1 side wall, N+2 symmetry plane, N+3 sleeper).
         """
-        if "/contacts/openings" not in self._timelines or not self._temporals.get("/contacts/openings"):
+        if PATH_OPENINGS not in self._timelines or not self._temporals.get(PATH_OPENINGS):
             return np.zeros(0), np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64)
-        tab = self._temporal("/contacts/openings", "time")
+        tab = self._temporal(PATH_OPENINGS, TIMELINE_TIME)
         x, n = tab.lists("x", np.float64)
         y, _ = tab.lists("y", np.float64)
         i, _ = tab.lists("i", np.int64)
@@ -630,16 +625,16 @@ class Run:
         """Gridded fields by name (path below ``/fields``), see :class:`Field`."""
         out: dict[str, Field] = {}
         for entity in self.entities():
-            if not (entity == "/fields" or entity.startswith("/fields/")):
+            if not (entity == PATH_FIELDS or entity.startswith(PATH_FIELDS + "/")):
                 continue
-            name = entity[len("/fields/") :] if entity.startswith("/fields/") else entity
+            name = entity[len(PATH_FIELDS) + 1 :] if entity.startswith(PATH_FIELDS + "/") else entity
             if entity in self._statics and "values" in self._static_values(entity, raw=True):
                 raw = self._static_values(entity, raw=True)
                 shape = tuple(_as_numpy(raw["shape"][0], np.int64))
                 values = _as_numpy(raw["values"][0], np.float64).reshape(shape)
                 out[name] = Field(name, values, _as_numpy(raw["extent"][0], np.float64), None, _plain(*raw["unit"]) if "unit" in raw else "")
             elif entity in self._temporals:
-                tab = self._temporal(entity, "time")
+                tab = self._temporal(entity, TIMELINE_TIME)
                 vals, _ = tab.lists("values", np.float64)
                 shape, _ = tab.lists("shape", np.int64)
                 ext, _ = tab.lists("extent", np.float64)
@@ -657,13 +652,13 @@ class Run:
 
     def log(self) -> list[LogEntry]:
         """Messages of ``/log`` in the order they were written."""
-        if "/log" not in self._timelines:
+        if PATH_LOG not in self._timelines:
             return []
-        batches = self._temporals.get("/log", [])
+        batches = self._temporals.get(PATH_LOG, [])
         rows: list[tuple[bytes, float | None, str, str]] = []
         for b in batches:
             ids = b.column(_ROW_ID).to_pylist()
-            times = b.column("time").cast(pa.int64()).to_pylist() if "time" in b.schema.names else [None] * b.num_rows
+            times = b.column(TIMELINE_TIME).cast(pa.int64()).to_pylist() if TIMELINE_TIME in b.schema.names else [None] * b.num_rows
             texts = b.column("TextLog:text").to_pylist()
             levels = b.column("TextLog:level").to_pylist() if "TextLog:level" in b.schema.names else [None] * b.num_rows
             for k in range(b.num_rows):

@@ -162,7 +162,7 @@ def format_run(s: dict[str, Any], run) -> str:
              f"   {s['name']}: {', '.join(scene_bits)}; {s['n_cycles']} cycles recorded "
              f"({_g(s['cycles_planned'], 'g')} planned), {status}"]
     if getattr(run, "provenance", None):
-        from tigrain.provenance import describe
+        from tigrain.io.provenance import describe
 
         lines.append(f"   code          {describe(run.provenance)}")
 

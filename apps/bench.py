@@ -398,7 +398,7 @@ def main(args: argparse.Namespace) -> int:
                           f"{rec['grain_steps_per_s_max'] / 1e6:.2f}); "
                           f"{rec['steps_per_s']:,.0f} steps/s a scene, "
                           f"rss {rec['peak_rss_mb']:.0f} MB{_noise_text(rec)}", flush=True)
-    from tigrain.provenance import source_commit
+    from tigrain.io.provenance import source_commit
 
     commit, modified = source_commit()  # the code measured, with each record
     for rec in records:

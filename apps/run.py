@@ -150,7 +150,7 @@ def print_summary(result) -> None:
     print(f"time taken       {w.get('total', math.nan):.1f} s (set-up {w.get('setup', 0):.1f} s,"
           f" loading {w.get('loading', 0):.1f} s)")
     if result.provenance:
-        from tigrain.provenance import describe
+        from tigrain.io.provenance import describe
 
         print(f"code             {describe(result.provenance)}")
     if result.out:

@@ -76,6 +76,7 @@ def _where(args, todo) -> str:
 
 
 def main(args: argparse.Namespace) -> int:
+    from analysis.readings import READER
     from tigrain.sweep import (SweepProgress, dispatch, format_rows, load_sweep, plan,
                                short_error, skipped_rows, write_tables)
 
@@ -85,7 +86,7 @@ def main(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("runs") / sweep.name
     if out.exists() and not out.is_dir():
         raise UserError(f"output '{out}' exists and is not a folder")
-    specs = plan(sweep, out, args.overrides, args.cycles)  # every scene checked: nothing ran
+    specs = plan(sweep, out, args.overrides, args.cycles, reader=READER)  # nothing ran yet
 
     todo = [s for s in specs if not s.finished]
     swept = " x ".join(f"{k} ({len(v)})" for k, v in sweep.grid.items())
@@ -122,7 +123,8 @@ def main(args: argparse.Namespace) -> int:
         write_tables(table(), out)
     progress = SweepProgress(len(todo), enabled=not args.no_progress, bar=not args.serial)
     try:
-        dispatch(todo, scheduler=args.scheduler, workers=args.workers, serial=args.serial,
+        dispatch(todo, reader=READER, scheduler=args.scheduler, workers=args.workers,
+                 serial=args.serial,
                  batch=args.batch, shared_setups=args.shared_setups, progress=progress,
                  on_row=on_row)
     except KeyboardInterrupt:

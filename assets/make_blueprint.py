@@ -1,4 +1,4 @@
-"""Regenerate ``assets/blueprint.rbl`` from the one blueprint definition, ``tigrain.recorder.make_blueprint``.
+"""Regenerate ``assets/blueprint.rbl`` from the one blueprint definition, ``tigrain.io.style.make_blueprint``.
 
 Run ``python assets/make_blueprint.py`` after changing the layout. Recordings carry the same
 blueprint themselves; the ``.rbl`` file is for opening several runs at once
@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from tigrain.recorder import save_blueprint
+from tigrain.io.style import save_blueprint
 
 
 def main(argv: list[str] | None = None) -> int:

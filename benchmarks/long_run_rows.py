@@ -2,7 +2,7 @@
 
     python benchmarks/long_run_rows.py RUN.rrd [RUN.rrd ...]
 
-For each recording: the sweep's readings (``tigrain.sweep.readings``: the log law over
+For each recording: the sweep's readings (``analysis.readings.readings``: the log law over
 all cycles, both Granger tests at ``l = N / 100``, the contact loss), the log law's ``B``
 over cycles 1-100 and 100-N (``analysis.settlement.fit_log_law``), the median and largest
 peak acceleration over the cycles, the cycle settlement at N = 10, 100 and the last cycle,
@@ -18,7 +18,7 @@ import numpy as np
 from analysis.io import load_run
 from analysis.settlement import fit_log_law
 from analysis.table import PAPER_TABLE_1
-from tigrain.sweep import readings
+from analysis.readings import readings
 
 HEADER = ("| f Hz | dF kN | paper chi2 | F joint | reject | F z->h | reject | B mm (HAC se) | r2 "
           "| B, cycles 1-100 / 100-N | peak a g, median (max) | settlement at N = 10 / 100 / "

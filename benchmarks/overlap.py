@@ -23,7 +23,7 @@ import taichi as ti
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's tigrain
 
 from tigrain import runtime  # noqa: E402
-from tigrain.geometry import overlap_polygon_polygon  # noqa: E402
+from tigrain.physics.geometry import overlap_polygon_polygon  # noqa: E402
 
 
 REACH2 = 2 * 5e-3 ** 2  # the two grains' squared circumradii (r = 5 mm): the screen's scale

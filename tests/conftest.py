@@ -7,7 +7,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from tigrain.shapes import pad_vertices  # noqa: E402
+from tigrain.physics.shapes import pad_vertices  # noqa: E402
 
 
 def rectangle(width: float, height: float, n_vertices: int = 6) -> np.ndarray:

@@ -4,7 +4,7 @@ import numpy as np
 import taichi as ti
 
 from tigrain import runtime
-from tigrain.geometry import overlap_polygon_halfplane, overlap_polygon_polygon
+from tigrain.physics.geometry import overlap_polygon_halfplane, overlap_polygon_polygon
 
 runtime.init()
 _cache = {}

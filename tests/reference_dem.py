@@ -2,7 +2,7 @@
 step is checked against (``tests/test_reference_dem.py``).
 
 Written from the model's statement (``docs/model.md``, the docstrings of
-``tigrain/contact_law.py`` and ``tigrain/integrators.py``), not from the engine's kernels,
+``tigrain/physics/contact_law.py`` and ``tigrain/physics/integrators.py``), not from the engine's kernels,
 and as simply as possible: every pair and every boundary is tested every step (no cell
 grid, no neighbour list, no screens), the overlap polygon comes from Sutherland-Hodgman
 clipping (``tests/oracles.py``) and the crossing points from intersecting every edge

@@ -59,7 +59,7 @@ def test_one_run_prints_fits_and_writes_summary_and_figures(short_run, tmp_path,
     assert "causality     not computed" in text and "need at least 8 cycles" in text
     assert "Table 1" not in text
     from analysis.io import load_run
-    from tigrain.provenance import describe
+    from tigrain.io.provenance import describe
 
     assert f"   code          {describe(load_run(short_run).provenance)}\n" in text
     assert "   code          tigrain " in text  # the recording says what made it
@@ -112,7 +112,7 @@ def test_folder_argument_and_default_output_folder(short_run, tmp_path, capsys):
 
 def test_run_without_cycles_is_reported_not_fatal(tmp_path, capsys):
     import tigrain
-    from tigrain.recorder import Recorder
+    from tigrain.io.recorder import Recorder
 
     path = tmp_path / "stopped.rrd"
     scene = {"name": "stopped", "load.frequency": 30.0, "load.dF": 100.0, "sleeper.width_fraction": 0.5}

@@ -37,7 +37,7 @@ def test_settled_case_record(tmp_path):
     assert rec["grain_steps_per_s_min"] <= rec["grain_steps_per_s"] <= rec[
         "grain_steps_per_s_max"]
     assert rec["peak_rss_mb"] > 10
-    from tigrain.provenance import source_commit
+    from tigrain.io.provenance import source_commit
 
     assert (rec["git_commit"], rec["git_modified"]) == source_commit()  # the code measured
     # the machine's noise over the timed segments (Linux: /proc/stat, the load average)

@@ -170,7 +170,7 @@ def test_same_seed_same_data_in_one_or_two_concurrent_processes(tmp_path_factory
 def test_scene_in_a_batch_records_what_it_records_alone(tmp_path_factory, tmp_path):
     """Two scenes of one Simulation, each recorded: the first equals the reference run."""
     from tigrain import SCHEMA_VERSION, __version__
-    from tigrain.recorder import Recorder
+    from tigrain.io.recorder import Recorder
     from tigrain.run import Fanout, RecordingObserver, set_setup_properties
     from tigrain.scene import load_scene, scene_to_flat, scene_to_toml
     from tigrain.simulation import Simulation

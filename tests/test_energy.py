@@ -24,7 +24,7 @@ import pytest
 from conftest import TWO_GRAINS, rectangle
 from tigrain.energy import balance_error
 from tigrain.scene import G, load_scene
-from tigrain.shapes import centred, ellipse_hexagon
+from tigrain.physics.shapes import centred, ellipse_hexagon
 from tigrain.simulation import SampleLog, Simulation
 
 ENERGY = (*TWO_GRAINS, "record.energy=true", "solver.integrator=verlet",

@@ -381,7 +381,7 @@ def test_recorder_cuts_back_unpinned_flushes_to_say_why_it_stopped(tmp_path):
         import pathlib, resource, signal, sys
         import numpy as np
         from tigrain.errors import RecordingError
-        from tigrain.recorder import Recorder
+        from tigrain.io.recorder import Recorder
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         path, pin = pathlib.Path(sys.argv[1]), int(sys.argv[2])
         rec = Recorder(path, scene={"name": "r"}, scene_toml="", version="0", schema_version=1)
@@ -425,7 +425,7 @@ def test_recorder_cuts_back_unpinned_flushes_to_say_why_it_stopped(tmp_path):
 
 def test_recorder_continues_a_file_at_its_flush_lengths(tmp_path):
     """Cut back to a flush length and appended to, twice: one recording, exact lengths."""
-    from tigrain.recorder import Recorder
+    from tigrain.io.recorder import Recorder
 
     path = tmp_path / "r.rrd"
     kw = dict(scene={"name": "r"}, scene_toml="", version="0", schema_version=1)

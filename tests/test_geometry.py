@@ -1,9 +1,9 @@
 """Contact geometry of convex polygons against numpy oracles, edge cases and continuity.
 
-The Taichi funcs of ``tigrain.geometry`` are evaluated on batches through
+The Taichi funcs of ``tigrain.physics.geometry`` are evaluated on batches through
 ``geometry_harness``; the oracle (``oracles``) clips with Sutherland-Hodgman and finds the
 crossing points by brute force over all edge pairs. Coordinates are relative to P's
-centroid, as in the engine. Mass properties of ``tigrain.shapes`` are checked against
+centroid, as in the engine. Mass properties of ``tigrain.physics.shapes`` are checked against
 closed forms.
 """
 
@@ -15,7 +15,7 @@ import pytest
 import geometry_harness as gh
 import oracles
 from conftest import rectangle
-from tigrain.shapes import centred, ellipse_hexagon, pad_vertices, polygon_properties
+from tigrain.physics.shapes import centred, ellipse_hexagon, pad_vertices, polygon_properties
 
 R5 = 5e-3  # m, the default grain size
 

@@ -161,7 +161,7 @@ def test_grain_caught_at_the_sleeper_edge_tips_over_and_balances():
     """A thin grain (r2 = 0.6 r1) standing on its tip with its top vertex under the
     sleeper's corner, a round one under the middle: the cyclic load tips the caught grain
     over (vertex on vertex, then a vertex sliding off a corner) and the sleeper follows."""
-    from tigrain.shapes import centred, ellipse_hexagon
+    from tigrain.physics.shapes import centred, ellipse_hexagon
 
     sc = load_scene(QUICK, ["grains.count=2", *BASE])
     round_, tip = (centred(ellipse_hexagon(5e-3, r2, a))[0]

@@ -1,6 +1,6 @@
 """Convergence orders of the integrators, on a smooth oscillator and on a contact.
 
-1. The integrator funcs of ``tigrain.integrators`` drive a damped (and an undamped)
+1. The integrator funcs of ``tigrain.physics.integrators`` drive a damped (and an undamped)
    oscillator x'' = -w^2 x - 2 zeta w x' in a tiny serial Taichi kernel; the error at
    T = 1 s against the exact solution gives the global order (least-squares slope over
    dt = 8e-3, 4e-3, 2e-3, 1e-3 s; w = 10 rad/s; exact initial derivatives). Measured::
@@ -48,7 +48,7 @@ import taichi as ti
 
 from conftest import rectangle, two_grain_scene
 from tigrain import runtime
-from tigrain.integrators import gear_correct, gear_predict, verlet_correct, verlet_predict
+from tigrain.physics.integrators import gear_correct, gear_predict, verlet_correct, verlet_predict
 from tigrain.simulation import Simulation
 
 vec3 = ti.math.vec3

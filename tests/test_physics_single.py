@@ -18,7 +18,7 @@ import pytest
 from conftest import rectangle, two_grain_scene
 from tigrain.engine import FLOOR, SYMMETRY
 from tigrain.scene import G
-from tigrain.shapes import centred, ellipse_hexagon
+from tigrain.physics.shapes import centred, ellipse_hexagon
 from tigrain.simulation import Simulation
 
 N = 2

@@ -1,4 +1,4 @@
-"""What made a run (tigrain.provenance): the code's commit, the libraries, the machine; in
+"""What made a run (tigrain.io.provenance): the code's commit, the libraries, the machine; in
 every recording, in the sweep table and in the analysis table."""
 
 import subprocess
@@ -10,8 +10,8 @@ import pytest
 import tigrain
 from analysis.io import load_run, load_runs
 from tigrain.errors import RecordingError
-from tigrain.provenance import KERNEL_ENV, describe, provenance, source_commit
-from tigrain.recorder import Recorder
+from tigrain.io.provenance import KERNEL_ENV, describe, provenance, source_commit
+from tigrain.io.recorder import Recorder
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -86,7 +86,7 @@ def test_a_resumed_runs_history_names_every_process():
     """``with_history``: one process, ``resumes`` 0 and no lists; resumed, a list a key with
     one element a process in order (the checkpoint's, then this one's), and the summary
     line says so and names the other code."""
-    from tigrain.provenance import PROCESS_KEYS, process_entry, with_history
+    from tigrain.io.provenance import PROCESS_KEYS, process_entry, with_history
 
     first = {"git_commit": "aa" * 20, "git_modified": False, "tigrain_version": "0.1.0",
              "taichi": "1.7.4", "arch": "x64", "cpu": "A", "python": "3.11"}
@@ -114,7 +114,7 @@ def test_a_resumed_runs_history_names_every_process():
 
 def test_the_history_round_trips_through_a_recording(tmp_path):
     """The lists keep their element types in the property and in ``load_runs``."""
-    from tigrain.provenance import process_entry, with_history
+    from tigrain.io.provenance import process_entry, with_history
 
     first = {"git_commit": "aa" * 20, "git_modified": False, "arch": "x64"}
     prov = with_history({**first, "git_modified": True}, [process_entry(first, 0)], 7)

@@ -41,7 +41,7 @@ def test_identity_and_scene(run):
 
 
 def test_setup_phase_times_without_damping(run):
-    from tigrain.sweep import setup_damped
+    from analysis.readings import setup_damped
 
     for phase in ("deposition", "static"):
         assert 0 < run.properties[f"setup.{phase}_time_s"] < run.scene["protocol.max_time"]
@@ -118,7 +118,7 @@ def test_field_maps(run):
 
 def test_provenance_of_the_run(run):
     """The run says what made it: this checkout's commit, the backend it ran on."""
-    from tigrain.provenance import source_commit
+    from tigrain.io.provenance import source_commit
 
     prov = run.provenance
     assert prov["arch"] == "x64" and prov["tigrain_version"] == run.tigrain_version

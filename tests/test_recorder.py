@@ -1,6 +1,6 @@
 """Write-then-read round trips of the recording contract (synthetic arrays, no engine).
 
-The recorder (``tigrain.recorder``) writes; the reader (``analysis.io``) reads back. Values on
+The recorder (``tigrain.io.recorder``) writes; the reader (``analysis.io``) reads back. Values on
 the contract entities must survive exactly (float64), times to the nanosecond Rerun stores.
 """
 
@@ -24,16 +24,11 @@ import tigrain
 from analysis.io import RecordingReadError, load_run, load_runs
 from recordings import bare_recording
 from tigrain.errors import RecordingError
-from tigrain.recorder import (
-    ENTITY_DOCS,
-    Recorder,
-    StopSignal,
-    check_output_path,
-    grain_outlines_world,
-    install_stop_handlers,
-    make_blueprint,
-    save_blueprint,
-)
+from tigrain.io.schema import ENTITY_DOCS
+from tigrain.io.recorder import Recorder
+from tigrain.io.stop import StopSignal, install_stop_handlers
+from tigrain.io.rrd import check_output_path
+from tigrain.io.style import grain_outlines_world, make_blueprint, save_blueprint
 
 N_GRAINS = 12
 SCENE = {
@@ -491,7 +486,8 @@ CHILD = textwrap.dedent(
     """
     import sys, time
     import numpy as np
-    from tigrain.recorder import Recorder, install_stop_handlers
+    from tigrain.io.recorder import Recorder
+    from tigrain.io.stop import install_stop_handlers
     rec = Recorder(sys.argv[1], scene={"name": "child", "load.frequency": 30.0}, scene_toml="x = 1",
                    version="0", schema_version=1, flush_interval_s=0.05)
     install_stop_handlers(rec)
@@ -532,7 +528,7 @@ def run_child_until(path: Path, sig: int, flushes: int = 4) -> tuple[int, int]:
 def test_exit_without_close_is_recorded(tmp_path):
     path = tmp_path / "unclosed.rrd"
     code = (
-        "import sys; from tigrain.recorder import Recorder\n"
+        "import sys; from tigrain.io.recorder import Recorder\n"
         "rec = Recorder(sys.argv[1], scene={'a': 1}, scene_toml='', version='0', schema_version=1)\n"
         "rec.log_series([0.0, 1.0], {'/sleeper/settlement': [0.0, 2.0]})\n"
         "sys.exit(3)\n"

@@ -13,7 +13,7 @@ import pytest
 import tigrain
 from apps import cli
 from apps.render import frame_indices, frame_title, load_frequency
-from tigrain.recorder import Recorder
+from tigrain.io.recorder import Recorder
 
 N_GRAINS = 20
 N_FRAMES = 8

@@ -141,7 +141,7 @@ def test_critical_step_of_an_undamped_contact_closed_form():
     hexagon's 5/12 R^2 under the affine map), and a contact at the vertex r1 has
     m_eff = m / (1 + m r1^2 / I) = m / (1 + 24 / (5 (1 + rho^2))).
     """
-    from tigrain.shapes import ellipse_hexagon, polygon_properties
+    from tigrain.physics.shapes import ellipse_hexagon, polygon_properties
 
     sc = load_scene(None, ["contact.alpha_n=0", "contact.alpha_t=0"])
     g = sc.grains

@@ -140,7 +140,7 @@ def test_a_damped_set_up_is_in_the_recording(tmp_path):
     properties say when it came on, and the sweep's row reads it as damped."""
     from analysis.io import load_run
     from apps import cli
-    from tigrain.sweep import setup_damped
+    from analysis.readings import setup_damped
 
     from pathlib import Path
 

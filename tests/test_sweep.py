@@ -193,9 +193,8 @@ def test_a_bad_base_scene_is_named(tmp_path):
 
 
 def test_a_finished_recording_must_hold_the_scene_asked_for(tmp_path, monkeypatch):
-    import analysis.io
     from tigrain.scene import scene_to_flat
-    from tigrain.sweep import check_recording
+    from tigrain.sweep import Reader, check_recording
 
     (spec,) = plan(load_sweep(sweep_file(tmp_path, '[grid]\n"load.dF" = [120.0]\n')), tmp_path)
     spec.path.write_bytes(b"")
@@ -204,21 +203,23 @@ def test_a_finished_recording_must_hold_the_scene_asked_for(tmp_path, monkeypatc
     class Recording:
         ok, stop_reason, scene = True, "completed", recorded
 
-    # the static part decides (Run(..., static_only=True)); a finished run is then read whole
-    monkeypatch.setattr(analysis.io, "Run", lambda path, static_only=False: Recording())
-    monkeypatch.setattr(analysis.io, "load_run", lambda path: Recording())
-    assert check_recording(spec)[0] == "finished"
+    # the static part decides; a finished run is then read whole for its readings
+    read = Reader(static=lambda path: {"ok": Recording.ok, "stop_reason": Recording.stop_reason,
+                                       "scene": Recording.scene},
+                  readings=lambda path: {"B": 1.0})
+    assert check_recording(spec, read) == ("finished", {"B": 1.0})
+    assert check_recording(spec, read)[0] == "finished"
     Recording.scene = dict(recorded, **{"load.dF": 100.0})
-    assert check_recording(spec)[0] == ("made with other values (load.dF: 100.0 recorded, "
+    assert check_recording(spec, read)[0] == ("made with other values (load.dF: 100.0 recorded, "
                                         "120.0 asked)")
     # a key added to tigrain after the recording was made: the same run at its default only
     Recording.scene = {k: v for k, v in recorded.items() if k != "contact.mu"}
-    assert check_recording(spec)[0] == "finished"  # contact.mu is at its default
+    assert check_recording(spec, read)[0] == "finished"  # contact.mu is at its default
     Recording.scene = {k: v for k, v in recorded.items() if k != "record.energy"}
-    assert check_recording(spec)[0].startswith(  # quick.toml sets record.energy = true
+    assert check_recording(spec, read)[0].startswith(  # quick.toml sets record.energy = true
         "made with other values (record.energy: None recorded, True asked)")
     Recording.ok, Recording.stop_reason = False, "interrupted (KeyboardInterrupt)"
-    assert check_recording(spec)[0] == "not finished before (interrupted (KeyboardInterrupt))"
+    assert check_recording(spec, read)[0] == "not finished before (interrupted (KeyboardInterrupt))"
 
 
 def test_batches_hold_runs_of_one_compile_key_and_cycle_count(tmp_path):
@@ -317,7 +318,8 @@ def test_table1_preset_gets_the_paper_layout(tmp_path, capsys):
 
 def test_planning_imports_no_taichi(tmp_path):
     code = ("import sys; from tigrain.sweep import load_sweep, plan; import apps.sweep; "
-            f"plan(load_sweep({str(PRESETS / 'table1.toml')!r}), {str(tmp_path)!r}); "
+            "from analysis.readings import READER; "
+            f"plan(load_sweep({str(PRESETS / 'table1.toml')!r}), {str(tmp_path)!r}, reader=READER); "
             "assert 'taichi' not in sys.modules, 'taichi imported'")
     subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True, timeout=120)
 
@@ -371,7 +373,7 @@ def test_quick_preset_on_two_workers_then_resume(tmp_path, capsys):
                and float(r["wall_time_s"]) > 0 for r in rows)
     assert all(r["setup_damped"] == "False" for r in rows)  # off: the scene asks for none
     assert all(r["granger_error"] for r in rows)  # 3 cycles: too few, and the row says why
-    from tigrain.provenance import source_commit
+    from tigrain.io.provenance import source_commit
 
     commit, modified = source_commit()  # the code that made the runs, in every row
     assert all((r["git_commit"], r["git_modified"]) == (commit, str(modified)) for r in rows)
@@ -400,9 +402,11 @@ def test_quick_preset_on_two_workers_then_resume(tmp_path, capsys):
     assert [r["B"] for r in again] == [r["B"] for r in rows]
 
     # Other values for every run (--set) would run them all again: the plan says so.
+    from analysis.readings import READER
     from tigrain.sweep import load_sweep, plan
 
-    changed = plan(load_sweep(PRESETS / "quick.toml"), out, ["load.F0=160"], cycles=3)
+    changed = plan(load_sweep(PRESETS / "quick.toml"), out, ["load.F0=160"], cycles=3,
+                   reader=READER)
     assert all(s.state.startswith("made with other values (load.F0") for s in changed)
 
     # An interrupted run (its recording cut off before it closed) runs again, alone.

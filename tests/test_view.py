@@ -15,7 +15,7 @@ import pytest
 
 import tigrain
 from apps import cli, view
-from tigrain.recorder import Recorder
+from tigrain.io.recorder import Recorder
 
 
 @pytest.fixture(scope="module")

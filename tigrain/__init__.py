@@ -7,5 +7,6 @@ from __future__ import annotations
 
 __version__ = "0.1.0"
 
-#: Version of the recording schema (docs/recording.md); bumped on any change of the contract.
-SCHEMA_VERSION = 1
+from .io.schema import SCHEMA_VERSION  # noqa: E402  (the recording contract's version)
+
+__all__ = ["__version__", "SCHEMA_VERSION"]

@@ -34,10 +34,10 @@ import taichi as ti
 from taichi.lang.util import to_numpy_type
 
 from . import runtime
-from .contact_law import normal_force, tangential_force
-from .geometry import (cross2, edge_separation, overlap_polygon_halfplane,
+from .physics.contact_law import normal_force, tangential_force
+from .physics.geometry import (cross2, edge_separation, overlap_polygon_halfplane,
                        overlap_polygon_polygon, perp, separated_along)
-from .integrators import gear_correct, gear_predict, verlet_correct, verlet_predict
+from .physics.integrators import gear_correct, gear_predict, verlet_correct, verlet_predict
 
 vec2 = ti.math.vec2
 vec3 = ti.math.vec3

@@ -28,52 +28,15 @@ from pathlib import Path
 
 import numpy as np
 
-from analysis.fields import MapGrid, default_cell
-
-from . import SCHEMA_VERSION, __version__, runtime
+from . import __version__, runtime
 from .energy import CHANNELS as BALANCE_CHANNELS
 from .energy import balance_error
 from .errors import RecordingError, TigrainError
-from .provenance import process_entry, provenance, with_history
+from .io.fields import MapGrid, default_cell
+from .io.schema import CYCLE_PATHS, ENERGY_PATHS, SAMPLE_PATHS, SCHEMA_VERSION, SETUP_PATHS
+from .io.provenance import process_entry, provenance, with_history
 from .scene import Scene, scene_from_dict, scene_to_flat, scene_to_toml
 from .simulation import Observer, Simulation, Snapshot, read_checkpoint
-
-#: Sample channel -> (entity path, unit) on the ``time`` timeline.
-SERIES = {
-    "settlement": ("/sleeper/settlement", "m"),
-    "force": ("/sleeper/force", "N"),
-    "sleeper_a": ("/sleeper/acceleration", "m/s2"),
-    "sleeper_v": ("/sleeper/velocity", "m/s"),
-    "sleeper_y": ("/sleeper/position", "m"),
-    "contacts": ("/contacts/count", "1"),
-    "boundary_contacts": ("/contacts/boundary_count", "1"),
-    "permanent": ("/contacts/permanent", "1"),
-    "kinetic": ("/energy/kinetic", "J"),
-    "v_max": ("/grains/max_speed", "m/s"),
-    "depth_max": ("/contacts/max_overlap", "m"),
-}
-ENERGY_SERIES = {
-    "potential": ("/energy/potential", "J"),
-    "elastic": ("/energy/elastic", "J"),
-    "sleeper_kinetic": ("/energy/sleeper_kinetic", "J"),
-    "balance_error": ("/energy/balance_error", "J"),
-    "work_load": ("/energy/work_load", "J"),
-    "work_gravity_sleeper": ("/energy/work_gravity_sleeper", "J"),
-    "dissipated_viscous": ("/energy/dissipated_viscous", "J"),
-    "dissipated_friction": ("/energy/dissipated_friction", "J"),
-    "contact_residual": ("/energy/contact_residual", "J"),
-}
-#: Cycle value -> (entity path, unit) on the ``cycle`` timeline.
-CYCLE_SERIES = {
-    "settlement": ("/cycles/settlement", "m"),
-    "permanent_contacts": ("/cycles/permanent_contacts", "1"),
-    "contacts": ("/cycles/contacts", "1"),
-    "peak_acceleration": ("/cycles/peak_acceleration", "g"),
-    "peak_up_acceleration": ("/cycles/peak_up_acceleration", "g"),
-    "peak_down_acceleration": ("/cycles/peak_down_acceleration", "g"),
-    "acceleration_amplitude": ("/cycles/acceleration_amplitude", "g"),
-}
-
 
 class _Columns:
     """Growing columns of float64 values, emptied on demand."""
@@ -102,7 +65,7 @@ class _Columns:
 
 
 class RecordingObserver(Observer):
-    """Writes one scene of a Simulation into a :class:`tigrain.recorder.Recorder`."""
+    """Writes one scene of a Simulation into a :class:`tigrain.io.recorder.Recorder`."""
 
     def __init__(self, recorder, sim: Simulation, s: int = 0, buffer_samples: int = 2000):
         self.rec = recorder
@@ -151,12 +114,12 @@ class RecordingObserver(Observer):
                                                       "boundary_contacts", "depth_max",
                                                       "sleeper_y")})
             return
-        cols = {k: samples[k] for k in SERIES}
+        cols = {k: samples[k] for k in SAMPLE_PATHS}
         if self.energy:
             if self.energy_ref is None:
                 self.energy_ref = {k: float(samples[k][0]) for k in BALANCE_CHANNELS}
             samples = dict(samples, balance_error=balance_error(samples, self.energy_ref))
-            cols.update({k: samples[k] for k in ENERGY_SERIES})
+            cols.update({k: samples[k] for k in ENERGY_PATHS})
         self.samples.add(samples["time"], cols)
         if (len(self.samples) >= self.buffer_samples
                 or wallclock.monotonic() - self.last_flush > self.flush_interval_s):
@@ -248,14 +211,7 @@ class RecordingObserver(Observer):
             return
         t_end = max([t.max()] if t is not None else [] + [f[0] for f in self.setup_frames])
         if t is not None:
-            self.rec.log_series(t - t_end, {
-                "/setup/kinetic": cols["kinetic"], "/setup/max_speed": cols["v_max"],
-                "/setup/contacts": cols["contacts"],
-                "/setup/boundary_contacts": cols["boundary_contacts"],
-                "/setup/max_overlap": cols["depth_max"]},
-                units={"/setup/kinetic": "J", "/setup/max_speed": "m/s",
-                       "/setup/contacts": "1", "/setup/boundary_contacts": "1",
-                       "/setup/max_overlap": "m"})
+            self.rec.log_series(t - t_end, {path: cols[k] for k, path in SETUP_PATHS.items()})
         for tf, snap in self.setup_frames:
             self._log_frame(tf - t_end, snap)
         self.setup_frames = []
@@ -264,14 +220,11 @@ class RecordingObserver(Observer):
         self.last_flush = wallclock.monotonic()
         t, cols = self.samples.take()
         if t is not None:
-            table = dict(SERIES, **(ENERGY_SERIES if self.energy else {}))
-            self.rec.log_series(t, {table[k][0]: v for k, v in cols.items()},
-                                units={p: u for p, u in table.values()})
+            paths = dict(SAMPLE_PATHS, **(ENERGY_PATHS if self.energy else {}))
+            self.rec.log_series(t, {paths[k]: v for k, v in cols.items()})
         n, cols = self.cycles.take()
         if n is not None:
-            self.rec.log_cycles(n.astype(np.int64), {CYCLE_SERIES[k][0]: v
-                                                     for k, v in cols.items()},
-                                units={p: u for p, u in CYCLE_SERIES.values()})
+            self.rec.log_cycles(n.astype(np.int64), {CYCLE_PATHS[k]: v for k, v in cols.items()})
 
     def close(self) -> None:
         self.flush_setup()
@@ -374,7 +327,7 @@ class RunResult:
     openings: int = 0
     wall_time: dict = field(default_factory=dict)
     stop_reason: str = "completed"
-    provenance: dict = field(default_factory=dict)  # what made it (tigrain.provenance)
+    provenance: dict = field(default_factory=dict)  # what made it (tigrain.io.provenance)
 
 
 class _Collector(Observer):
@@ -541,7 +494,8 @@ def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,
          checkpoints: bool = True, setups: str | Path | None = None) -> list[RunResult]:
     """Run ``scenes`` as one batch, recording scene k into ``outs[k]`` (None: nothing).
     Checkpoints and ``resume`` are for a batch of one scene."""
-    from .recorder import Recorder, install_stop_handlers
+    from .io.recorder import Recorder
+    from .io.stop import install_stop_handlers
 
     t_start = wallclock.perf_counter()
     S = len(scenes)

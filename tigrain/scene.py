@@ -75,7 +75,7 @@ class Grains:
     r_max: float = _f(0.005, doc="largest r1, m", check=positive)
     r2_ratio: tuple = _f((0.25, 0.75), doc="bounds of r2 / r1, each in (0, 1]")
     density: float = _f(2710.0, doc="grain density, kg/m3 (diorite)", check=positive)
-    shape: str = _f("ellipse_hexagon", doc="shape builder (tigrain.shapes.SHAPES)")
+    shape: str = _f("ellipse_hexagon", doc="shape builder (tigrain.physics.shapes.SHAPES)")
     vertices: int = _f(6, compile=True, doc="vertices per grain (compile-time bound)",
                        check=in_range(3, 16))
 
@@ -455,7 +455,7 @@ def critical_time_step(scene: Scene) -> float:
     ``1 / (1/m + r1^2 / I)``. For a damped oscillator integrated by central differences
     the limit is ``2 / w (sqrt(1 + z^2) - z)``, w = sqrt(k / m_eff), z the damping ratio.
     """
-    from .shapes import polygon_properties, ellipse_hexagon
+    from .physics.shapes import polygon_properties, ellipse_hexagon
 
     g = scene.grains
     r1 = g.r_min
@@ -484,7 +484,7 @@ def _critical_step_in_range(scene: Scene) -> float:
     stiffness constant of 1e-300) whose products under- or overflow; a quantity that
     leaves the range raises SceneError naming the key furthest from 1 among its factors.
     So does a critical step that does (from the quotients of quantities in range)."""
-    from .shapes import ellipse_hexagon, polygon_properties
+    from .physics.shapes import ellipse_hexagon, polygon_properties
 
     g, c, t = scene.grains, scene.contact, scene.container.thickness
 
@@ -529,7 +529,7 @@ def validate(scene: Scene) -> None:
         raise SceneError("grains.r2_ratio", list(g.r2_ratio), "each bound must be in (0, 1]")
     if lo > hi:
         raise SceneError("grains.r2_ratio", list(g.r2_ratio), "lower bound must be <= upper")
-    from .shapes import SHAPES
+    from .physics.shapes import SHAPES
 
     if g.shape not in SHAPES:
         raise SceneError("grains.shape", g.shape, "must be one of " + ", ".join(SHAPES))

@@ -50,9 +50,11 @@ def code_fingerprint() -> str:
         import taichi
 
         h = hashlib.sha1(f"{__version__} {taichi.__version__} {np.__version__}".encode())
-        root = Path(__file__).resolve().parent
-        for path in sorted(root.glob("*.py")):
-            h.update(path.name.encode())
+        from . import __file__ as package_init
+
+        root = Path(package_init).resolve().parent
+        for path in sorted(root.rglob("*.py")):
+            h.update(path.relative_to(root).as_posix().encode())
             h.update(path.read_bytes())
         _fingerprint["code"] = h.hexdigest()
     return _fingerprint["code"]

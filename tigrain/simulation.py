@@ -1,6 +1,6 @@
 """The protocol of a run, for a batch of scenes sharing one Engine.
 
-1. Generation: seeded shapes on a jittered lattice, no overlap (:mod:`tigrain.packing`).
+1. Generation: seeded shapes on a jittered lattice, no overlap (:mod:`tigrain.physics.packing`).
 2. Deposition under gravity until equilibrium: the rms grain speed below
    ``protocol.v_rms`` and the fastest grain below ``protocol.v_max``, both held
    for ``protocol.hold`` seconds (checked every ``protocol.sample_interval``).
@@ -31,7 +31,7 @@ from . import runtime
 from .engine import (AC, CH, FAILURES, FLOOR, LOAD_FORMS, SLEEPER, SYMMETRY, WALL,
                      BOUNDARY_NAMES, Engine, Layout, N_PARAMS, cell_grid)
 from .errors import SceneError, SimulationError
-from .packing import grain_set, lattice_positions
+from .physics.packing import grain_set, lattice_positions
 from .scene import G, Scene, compile_key
 
 

@@ -32,7 +32,7 @@ the screen only skips clips whose result is empty, so it changes no result to th
 
 All coordinates passed in are relative to P's centroid (precision: positions are ~0.1 m,
 overlaps ~1e-6 m). Vertices are CCW; a polygon's vertex count is static (shapes with
-fewer vertices are padded with collinear vertices, :func:`tigrain.shapes`).
+fewer vertices are padded with collinear vertices, :func:`tigrain.physics.shapes`).
 """
 
 

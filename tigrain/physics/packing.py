@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import SceneError
-from .scene import Scene
+from ..errors import SceneError
+from ..scene import Scene
 from .shapes import centred, draw_grains, polygon_properties
 
 

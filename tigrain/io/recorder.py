@@ -1,9 +1,9 @@
-"""The Rerun recording of a run: the only engine-side module that imports ``rerun``.
+"""The :class:`Recorder` a run logs into: the only engine-side writer of ``rerun`` data.
 
 The engine hands numpy snapshots (SI units) to a :class:`Recorder`, which writes them to one
-``.rrd`` file following the recording contract (``docs/recording.md``) and, optionally, streams
-the same data to a live viewer. The reader lives in ``analysis/io.py`` and needs only
-rerun-sdk, pyarrow and numpy.
+``.rrd`` file following the recording contract (``docs/recording.md``; the names are
+:mod:`tigrain.io.schema`'s) and, optionally, streams the same data to a live viewer. The
+reader lives in ``analysis/io.py``.
 
 Conventions used throughout (also in ``docs/recording.md``):
 
@@ -11,8 +11,8 @@ Conventions used throughout (also in ``docs/recording.md``):
   nanoseconds (times are rounded to the nearest ns). Deposition and static-load phases are
   on the same timeline at negative times.
 * ``cycle``: sequence timeline, loading-cycle index ``n = 1, 2, ...``.
-* Exact float64 values travel as ``rr.AnyValues`` built from explicit ``pyarrow`` arrays;
-  drawn geometry (``/world/**``) is float32, for the viewer only.
+* Exact float64 values travel as ``rr.AnyValues`` built from explicit ``pyarrow`` arrays
+  (:mod:`tigrain.io.values`); drawn geometry (``/world/**``) is float32, for the viewer only.
 * A grain's outline in world coordinates is ``pos + R(angle) @ v`` for each body-frame vertex
   ``v``, with ``R`` the counter-clockwise rotation by ``angle`` radians.
 """
@@ -21,19 +21,12 @@ from __future__ import annotations
 
 import atexit
 import os
-import signal
-import socket
-import struct
-import sys
 import threading
 import time as _time
-import urllib.parse
 import uuid
 import warnings
-from collections import deque
-from collections.abc import Callable, Mapping
-from pathlib import Path
-from types import MappingProxyType, TracebackType
+from collections.abc import Mapping
+from types import TracebackType
 from typing import Any
 
 import numpy as np
@@ -41,424 +34,23 @@ import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
 
-from tigrain.errors import RecordingError
-
-#: Application id shared by every run, so one stored blueprint lays out every recording.
-APPLICATION_ID = "tigrain"
-
-#: Component type given to list-valued scene entries, so a one-element list reads back as a list.
-LIST_COMPONENT_TYPE = "tigrain.List"
-
-#: Component listing scene keys whose value was ``None`` (Arrow cannot type a bare null).
-NONE_KEYS_COMPONENT = "tigrain.none_keys"
-
-#: Unit and meaning of the scalar entities the project knows. Other paths may be logged too;
-#: their unit comes from the ``units=`` argument of :meth:`Recorder.log_series` or is "".
-ENTITY_DOCS: Mapping[str, tuple[str, str]] = MappingProxyType({
-    "/sleeper/settlement": ("m", "h(t): downward sleeper displacement since the load started"),
-    "/sleeper/force": ("N", "applied load F(t) = F0 + dF sin(w t)"),
-    "/sleeper/acceleration": ("m/s2", "sleeper acceleration, up positive"),
-    "/sleeper/velocity": ("m/s", "sleeper velocity, up positive"),
-    "/sleeper/position": ("m", "height of the sleeper's bottom face above the floor"),
-    "/contacts/count": ("1", "active grain-grain contacts"),
-    "/contacts/boundary_count": ("1", "active grain-boundary contacts"),
-    "/contacts/permanent": ("1", "grain-grain contacts older than the age threshold"),
-    "/cycles/settlement": ("m", "h(n): settlement averaged over cycle n"),
-    "/cycles/permanent_contacts": ("1", "z(n): permanent contacts averaged over cycle n"),
-    "/cycles/peak_acceleration": ("g", "peak sleeper acceleration in cycle n, in g"),
-})
-
-#: Entity paths written by the recorder (besides the scalar series).
-PATH_SCENE = "/scene"
-PATH_STATUS = "/run/status"
-PATH_WORLD = "/world"
-PATH_WALLS = "/world/walls"
-PATH_GRAINS = "/world/grains"
-PATH_SLEEPER = "/world/sleeper"
-PATH_CONTACTS = "/world/contacts"
-PATH_SHAPE = "/grains/shape"
-PATH_POSE = "/grains/pose"
-PATH_OPENINGS = "/contacts/openings"
-PATH_LOG = "/log"
-PATH_FIELDS = "/fields"
-
-#: Port of a viewer started with ``spawn=True`` (Rerun's default).
-VIEWER_PORT = 9876
-
-#: Property names (entities under ``/__properties``).
-PROPERTY_SCENE = "scene"
-PROPERTY_VERSION = "tigrain_version"
-PROPERTY_SCHEMA = "schema_version"
-PROPERTY_STOP_REASON = "stop_reason"
-PROPERTY_OK = "ok"
-PROPERTY_PROVENANCE = "provenance"
-
-#: Stop reason written when the interpreter exits with the recording still open.
-EXIT_WITHOUT_CLOSE_REASON = "process exited without closing the recording"
-
-#: Boundary ids in contact pairs are ``N + k`` (N = number of grains), in this order.
-BOUNDARY_NAMES = ("floor", "side wall", "symmetry plane", "sleeper")
-
-# Colours (RGB, uint8).
-_COLOR_WALL = (200, 200, 200)
-_COLOR_SYMMETRY = (90, 160, 255)
-_COLOR_SLEEPER = (230, 120, 40)
-_COLOR_CONTACT = (255, 80, 80)
-_COLOR_GRAIN = (215, 190, 140)
-_COLOR_OPEN_GRAIN = (255, 60, 200)
-_COLOR_OPEN_BOUNDARY = (60, 220, 255)
-
-# Viridis, sampled at 9 evenly spaced points (linear interpolation in between).
-_VIRIDIS = np.array(
-    [
-        [68, 1, 84], [71, 44, 122], [59, 81, 139], [44, 113, 142], [33, 144, 141],
-        [39, 173, 129], [92, 200, 99], [170, 220, 50], [253, 231, 37],
-    ],
-    dtype=np.float64,
-)
-# Contact-count palette: 0 (rattler) grey, then increasingly warm colours; >= 6 the last.
-_CONTACT_PALETTE = np.array(
-    [
-        [120, 120, 120], [70, 110, 200], [60, 170, 220], [80, 190, 120],
-        [230, 200, 60], [240, 130, 40], [220, 50, 50],
-    ],
-    dtype=np.uint8,
-)
-
-
-# --------------------------------------------------------------------------------------------
-# Small pure helpers (no Rerun state)
-# --------------------------------------------------------------------------------------------
-
-
-def check_output_path(path: str | os.PathLike[str]) -> Path:
-    """Check that a recording can be written at ``path``; return it as a ``Path``.
-
-    Raises :class:`tigrain.errors.RecordingError` naming the problem when the suffix is not
-    ``.rrd``, the path is a directory, its parent folder is missing or not a folder, or the file
-    cannot be opened for writing. Called before any simulation starts.
-    """
-    p = Path(path)
-    if p.is_dir():
-        raise RecordingError(f"recording path '{p}' is a directory; give a file name such as '{p / 'run.rrd'}'")
-    if p.suffix != ".rrd":
-        raise RecordingError(f"recording path '{p}' must end in .rrd (Rerun's file format)")
-    parent = p.parent if str(p.parent) else Path(".")
-    if not parent.exists():
-        raise RecordingError(f"cannot write recording '{p}': folder '{parent}' does not exist (create it first)")
-    if not parent.is_dir():
-        raise RecordingError(f"cannot write recording '{p}': '{parent}' is not a folder")
-    existed = p.exists()
-    try:
-        with open(p, "ab"):
-            pass
-    except OSError as exc:
-        raise RecordingError(f"cannot write recording '{p}': {exc.strerror or exc}") from exc
-    if not existed:
-        p.unlink(missing_ok=True)
-    return p
-
-
-#: Length of the header every ``.rrd`` stream starts with: ``RRF2``, SDK version, options.
-RRD_HEADER_BYTES = 12
-
-#: A completed recording up to this size is rewritten once with Rerun's footer (its index).
-FOOTER_MAX_BYTES = 256 * 1024 * 1024
-
-
-def check_append_path(path: str | os.PathLike[str], keep: int) -> Path:
-    """Check that the recording at ``path`` can be continued after its first ``keep`` bytes.
-
-    Raises :class:`tigrain.errors.RecordingError` when the file is missing, not an ``.rrd``,
-    shorter than ``keep`` bytes, or cannot be opened for writing.
-    """
-    p = Path(path)
-    if p.suffix != ".rrd":
-        raise RecordingError(f"recording path '{p}' must end in .rrd (Rerun's file format)")
-    if not p.is_file():
-        raise RecordingError(f"cannot continue recording '{p}': no such file")
-    size = p.stat().st_size
-    if size < max(int(keep), RRD_HEADER_BYTES):
-        raise RecordingError(f"cannot continue recording '{p}': it holds {size} bytes, fewer than the "
-                             f"{keep} written before the checkpoint")
-    try:
-        with open(p, "r+b") as f:
-            head = f.read(RRD_HEADER_BYTES)
-    except OSError as exc:
-        raise RecordingError(f"cannot write recording '{p}': {exc.strerror or exc}") from exc
-    if not head.startswith(b"RRF"):
-        raise RecordingError(f"cannot continue '{p}': it is not a Rerun recording")
-    return p
-
-
-def rrd_messages(blob: bytes, header: bytes | None = None) -> bytes:
-    """The messages of one encoded ``.rrd`` stream: without its header, end-of-stream message and footer.
-
-    Framing (rerun-sdk 0.41): a :data:`RRD_HEADER_BYTES` header, then messages of a 16-byte
-    header (kind u64, payload length u64, little-endian) and the payload; kind 0 ends the
-    stream and carries the footer. Messages of streams with the same header can be appended
-    to an open stream: the result is one stream with more messages. ``header``, when given,
-    must equal the stream's header (same encoding options).
-    """
-    if len(blob) < RRD_HEADER_BYTES or not blob.startswith(b"RRF"):
-        raise RecordingError("Rerun produced an encoded stream without an RRD header")
-    if header is not None and blob[:RRD_HEADER_BYTES] != header:
-        raise RecordingError(f"Rerun encodes with header {blob[:RRD_HEADER_BYTES]!r}, the file has "
-                             f"{header!r}: the recording was written by another encoder version")
-    off = RRD_HEADER_BYTES
-    while off + 16 <= len(blob):
-        kind, length = struct.unpack_from("<QQ", blob, off)
-        if kind == 0:
-            return blob[RRD_HEADER_BYTES:off]
-        off += 16 + length
-    if off != len(blob):
-        raise RecordingError("Rerun produced an encoded stream that ends inside a message")
-    return blob[RRD_HEADER_BYTES:off]
-
-
-def flatten_scene(scene: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Flatten nested mappings into dotted keys: ``{"load": {"f": 30}}`` -> ``{"load.f": 30}``."""
-    flat: dict[str, Any] = {}
-    for key, value in scene.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, Mapping):
-            flat.update(flatten_scene(value, prefix=f"{name}."))
-        else:
-            flat[name] = value
-    return flat
-
-
-def _scalar_array(key: str, value: Any) -> pa.Array:
-    """A one-element Arrow array with a stable type for a scene/property value."""
-    if isinstance(value, (bool, np.bool_)):
-        return pa.array([bool(value)], pa.bool_())
-    if isinstance(value, (int, np.integer)):
-        return pa.array([int(value)], pa.int64())
-    if isinstance(value, (float, np.floating)):
-        return pa.array([float(value)], pa.float64())
-    if isinstance(value, str):
-        return pa.array([value], pa.string())
-    if isinstance(value, os.PathLike):
-        return pa.array([os.fspath(value)], pa.string())
-    raise RecordingError(
-        f"scene/property value '{key}' = {value!r} ({type(value).__name__}): "
-        "allowed are int, float, bool, str or a list of numbers/strings"
-    )
-
-
-def _list_array(key: str, value: Any) -> pa.Array:
-    """An Arrow array holding the elements of a list-valued scene/property entry."""
-    items = list(np.asarray(value).ravel()) if isinstance(value, np.ndarray) else list(value)
-    if not items:
-        return pa.array([], pa.float64())
-    if all(isinstance(v, (bool, np.bool_)) for v in items):
-        return pa.array([bool(v) for v in items], pa.bool_())
-    if all(isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_)) for v in items):
-        return pa.array([int(v) for v in items], pa.int64())
-    if all(isinstance(v, (int, float, np.integer, np.floating)) for v in items):
-        return pa.array([float(v) for v in items], pa.float64())
-    if all(isinstance(v, str) for v in items):
-        return pa.array(items, pa.string())
-    raise RecordingError(
-        f"scene/property value '{key}' = {value!r}: a list must hold only numbers, only bools or only strings"
-    )
-
-
-def typed_values(values: Mapping[str, Any]) -> rr.AnyValues:
-    """``rr.AnyValues`` holding ``values`` with explicit Arrow types.
-
-    Scalars become one-element arrays (int64, float64, bool, string); lists and tuples become
-    arrays whose component is tagged :data:`LIST_COMPONENT_TYPE`; ``None`` values are listed in
-    the :data:`NONE_KEYS_COMPONENT` component. Explicit ``pyarrow`` arrays bypass Rerun's
-    process-wide AnyValues type registry, which would otherwise reject the same component name
-    with different types on different entities.
-    """
-    out = rr.AnyValues()
-    none_keys: list[str] = []
-    for key, value in values.items():
-        if value is None:
-            none_keys.append(key)
-        elif isinstance(value, (list, tuple, np.ndarray)):
-            out.with_component_override(key, LIST_COMPONENT_TYPE, _list_array(key, value))
-        else:
-            out.with_component_from_data(key, _scalar_array(key, value))
-    if none_keys:
-        out.with_component_override(NONE_KEYS_COMPONENT, LIST_COMPONENT_TYPE, pa.array(none_keys, pa.string()))
-    return out
-
-
-def seconds_to_ns(t: Any) -> np.ndarray:
-    """Seconds (float) to integer nanoseconds, rounded to nearest (Rerun's own conversion truncates)."""
-    return np.rint(np.asarray(t, dtype=np.float64) * 1e9).astype(np.int64)
-
-
-def time_column(t: Any) -> rr.TimeColumn:
-    """A ``time`` duration column from seconds, rounded to the nearest nanosecond."""
-    return rr.TimeColumn("time", duration=seconds_to_ns(t).astype("timedelta64[ns]"))
-
-
-def grain_outlines_world(
-    grain_vertices: np.ndarray, grain_nverts: np.ndarray, grain_pos: np.ndarray, grain_angle: np.ndarray
-) -> np.ndarray:
-    """World-frame vertices ``pos + R(angle) @ v``, float64, shape (N, V, 2) (padding kept)."""
-    c = np.cos(grain_angle)[:, None]
-    s = np.sin(grain_angle)[:, None]
-    vx = grain_vertices[..., 0]
-    vy = grain_vertices[..., 1]
-    x = grain_pos[:, 0:1] + c * vx - s * vy
-    y = grain_pos[:, 1:2] + s * vx + c * vy
-    return np.stack([x, y], axis=-1)
-
-
-def colormap_viridis(u: np.ndarray) -> np.ndarray:
-    """Viridis RGB (uint8, shape (n, 3)) for values ``u`` in [0, 1] (clipped; NaN -> grey)."""
-    u = np.asarray(u, dtype=np.float64)
-    bad = ~np.isfinite(u)
-    x = np.clip(np.where(bad, 0.0, u), 0.0, 1.0) * (len(_VIRIDIS) - 1)
-    i = np.minimum(np.floor(x).astype(int), len(_VIRIDIS) - 2)
-    f = (x - i)[:, None]
-    rgb = _VIRIDIS[i] * (1.0 - f) + _VIRIDIS[i + 1] * f
-    rgb[bad] = 128.0
-    return np.rint(rgb).astype(np.uint8)
-
-
-def colors_by_contact_count(count: np.ndarray) -> np.ndarray:
-    """Discrete palette RGB (uint8, (n, 3)) for contact counts (0 grey, >= 6 red)."""
-    k = np.clip(np.asarray(count).astype(np.int64), 0, len(_CONTACT_PALETTE) - 1)
-    return _CONTACT_PALETTE[k]
-
-
-def _dashed_segments(p0: tuple[float, float], p1: tuple[float, float], n_dashes: int = 24) -> list[np.ndarray]:
-    """Split the segment p0-p1 into ``n_dashes`` dashes (each drawn over half its slot)."""
-    a = np.asarray(p0, dtype=np.float64)
-    b = np.asarray(p1, dtype=np.float64)
-    s = np.linspace(0.0, 1.0, n_dashes + 1)
-    return [np.stack([a + (b - a) * s[k], a + (b - a) * (s[k] + 0.5 * (s[k + 1] - s[k]))]) for k in range(n_dashes)]
-
-
-def has_display() -> bool:
-    """Whether a native viewer window can open: on Linux, DISPLAY or WAYLAND_DISPLAY is set."""
-    if sys.platform.startswith("linux"):
-        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-    return True
-
-
-def grpc_address(url: str) -> tuple[str, int]:
-    """(host, port) of a Rerun gRPC URL such as ``rerun+http://127.0.0.1:9876/proxy``."""
-    parsed = urllib.parse.urlparse(url)
-    if not parsed.scheme.startswith("rerun") or not parsed.hostname:
-        raise RecordingError(f"viewer URL '{url}' is not a Rerun gRPC URL like 'rerun+http://127.0.0.1:9876/proxy'")
-    default = 443 if parsed.scheme.endswith("https") else VIEWER_PORT
-    return parsed.hostname, parsed.port or default
-
-
-def port_is_open(host: str, port: int, timeout_s: float = 0.5) -> bool:
-    """Whether a TCP connection to ``host:port`` succeeds within ``timeout_s`` seconds."""
-    try:
-        with socket.create_connection((host, port), timeout=timeout_s):
-            return True
-    except OSError:
-        return False
-
-
-def make_blueprint() -> rrb.Blueprint:
-    """The viewer layout for every tigrain recording (the one definition; assets/blueprint.rbl is built from it).
-
-    Left: the layer (``/world/**`` and the contact openings) above tabs with the log, the scene,
-    the run status and the fields. Right: settlement, force, acceleration, contact counts on
-    ``time`` and the per-cycle values. The time panel starts on the ``time`` timeline.
-    """
-    layer = rrb.Spatial2DView(
-        name="Layer",
-        origin="/",
-        contents=["+ /world/**", f"+ {PATH_OPENINGS}"],
-    )
-    text_tabs = rrb.Tabs(
-        rrb.TextLogView(name="Log", origin=PATH_LOG),
-        rrb.TextDocumentView(name="Scene", origin=PATH_SCENE),
-        rrb.TextDocumentView(name="Status", origin=PATH_STATUS),
-        rrb.TensorView(name="Fields", origin=PATH_FIELDS),
-    )
-    left = rrb.Vertical(layer, text_tabs, row_shares=[3, 1])
-    plots = rrb.Vertical(
-        rrb.TimeSeriesView(name="Settlement h [m]", origin="/sleeper/settlement"),
-        rrb.TimeSeriesView(name="Force F [N]", origin="/sleeper/force"),
-        rrb.TimeSeriesView(name="Acceleration [m/s2]", origin="/sleeper/acceleration"),
-        rrb.TimeSeriesView(
-            name="Contacts",
-            origin="/contacts",
-            contents=["+ /contacts/count", "+ /contacts/permanent", "+ /contacts/boundary_count"],
-        ),
-        rrb.TimeSeriesView(name="Per cycle (timeline: cycle)", origin="/cycles"),
-    )
-    return rrb.Blueprint(
-        rrb.Horizontal(left, plots, column_shares=[3, 2]),
-        rrb.TimePanel(timeline="time"),
-        collapse_panels=False,
-    )
-
-
-def save_blueprint(path: str | os.PathLike[str]) -> Path:
-    """Write :func:`make_blueprint` to an ``.rbl`` file for application ``tigrain``."""
-    p = Path(path)
-    make_blueprint().save(APPLICATION_ID, str(p))
-    return p
-
-
-# --------------------------------------------------------------------------------------------
-# Stop handling
-# --------------------------------------------------------------------------------------------
-
-
-class StopSignal(SystemExit):
-    """Raised by the stop handlers when a termination signal arrives; exit status 128 + signum."""
-
-    def __init__(self, signum: int):
-        self.signum = signum
-        self.reason = f"terminated by {signal.Signals(signum).name}"
-        super().__init__(128 + signum)
-
-
-def install_stop_handlers(*recorders: Recorder) -> Callable[[], None]:
-    """Make termination signals close the ``recorders`` cleanly (a batch has several);
-    return a function that restores the old handlers.
-
-    * SIGTERM (and SIGHUP where it exists): the recording is closed with reason
-      ``"terminated by SIGTERM"`` (``ok=False``), then :class:`StopSignal` (a ``SystemExit``
-      with status 128 + signum) unwinds the program.
-    * SIGINT keeps raising ``KeyboardInterrupt`` (the handler is (re)set to Python's default
-      one), and the recorder's context manager closes with ``"interrupted (KeyboardInterrupt)"``.
-    * SIGKILL cannot be caught: the periodic flushes keep the file readable up to the last one.
-
-    Signals can be handled only in the main thread; elsewhere this does nothing.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        return lambda: None
-
-    def on_terminate(signum: int, frame: Any) -> None:
-        stop = StopSignal(signum)
-        for recorder in recorders:
-            if not recorder.closed:
-                recorder.close(stop.reason, ok=False)
-        raise stop
-
-    previous: dict[int, Any] = {}
-    for name in ("SIGTERM", "SIGHUP"):
-        sig = getattr(signal, name, None)
-        if sig is not None:
-            previous[sig] = signal.signal(sig, on_terminate)
-    previous[signal.SIGINT] = signal.signal(signal.SIGINT, signal.default_int_handler)
-
-    def restore() -> None:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
-
-    return restore
-
-
-# --------------------------------------------------------------------------------------------
-# The recorder
-# --------------------------------------------------------------------------------------------
+from ..errors import RecordingError
+from .rrd import RrdFile, rrd_messages
+from .schema import (APPLICATION_ID, ENTITY_DOCS, EXIT_WITHOUT_CLOSE_REASON, PATH_CONTACTS,
+                     PATH_FIELDS, PATH_GRAINS, PATH_LOG, PATH_OPENINGS, PATH_POSE,
+                     PATH_SCENE, PATH_SHAPE, PATH_SLEEPER, PATH_STATUS, PATH_WALLS,
+                     PATH_WORLD, PROPERTY_OK, PROPERTY_PROVENANCE, PROPERTY_SCENE,
+                     PROPERTY_SCHEMA, PROPERTY_STOP_REASON, PROPERTY_VERSION,
+                     RESERVED_PROPERTIES, TIMELINE_CYCLE, TIMELINE_TIME)
+from .stop import StopSignal
+from .style import (COLOR_CONTACT, COLOR_GRAIN, COLOR_OPEN_BOUNDARY, COLOR_OPEN_GRAIN,
+                    COLOR_SLEEPER, COLOR_SYMMETRY, COLOR_WALL, colormap_viridis,
+                    colors_by_contact_count, dashed_segments, grain_outlines_world,
+                    make_blueprint)
+from .values import entity_path, flatten_scene, seconds_to_ns, time_column, typed_values
+from .viewer import VIEWER_PORT, grpc_address, has_display, port_is_open
+
+__all__ = ["Recorder"]
 
 
 class Recorder:
@@ -480,7 +72,7 @@ class Recorder:
         Recording schema version (property ``schema_version``).
     provenance:
         What made the run (property ``provenance``: the code's commit, library versions,
-        machine; :func:`tigrain.provenance.provenance`), flat typed values; None: not
+        machine; :func:`tigrain.io.provenance.provenance`), flat typed values; None: not
         written.
     recording_id:
         Given (e.g. a resumed run) or a new uuid4 string.
@@ -524,7 +116,8 @@ class Recorder:
         append_after: int | None = None,
         provenance: Mapping[str, Any] | None = None,
     ):
-        self.path = check_output_path(path) if append_after is None else check_append_path(path, append_after)
+        self._rrd = RrdFile(path, append_after)
+        self.path = self._rrd.path
         if spawn and connect:
             raise RecordingError("Recorder: give either spawn=True or connect=URL, not both")
         if connect:
@@ -560,21 +153,9 @@ class Recorder:
         # write error is an exception here (the sink logs it and later flushes hang), and the
         # length of the file at each flush is known exactly (checkpoints, resume).
         self._binary = self._file.binary_stream()
-        self._header: bytes | None = None
-        if append_after is None:
-            self._fd: int | None = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
-            self._size = 0  # bytes of the file that end at a complete flush
+        self._rrd.open()
+        if self._rrd.is_new:
             self._file.send_blueprint(blueprint, make_active=False, make_default=True)
-        else:
-            with open(self.path, "rb") as f:
-                self._header = f.read(RRD_HEADER_BYTES)
-            self._fd = os.open(self.path, os.O_WRONLY)
-            os.ftruncate(self._fd, int(append_after))
-            self._size = int(append_after)
-        os.lseek(self._fd, 0, os.SEEK_END)
-        # (length, last logged time) at the flushes since the last pinned one, oldest first:
-        # where a file that cannot be written further may be cut back to say why it stopped.
-        self._boundaries: deque[tuple[int, float | None]] = deque(maxlen=256)
         self._streams: list[rr.RecordingStream] = [self._file]
         self._viewer: rr.RecordingStream | None = None
         if spawn or connect:
@@ -665,7 +246,7 @@ class Recorder:
 
     def _log_at(self, path: str, t_ns: int, *entities: Any) -> None:
         for rec in self._streams:
-            rec.set_time("time", duration=np.timedelta64(int(t_ns), "ns"))
+            rec.set_time(TIMELINE_TIME, duration=np.timedelta64(int(t_ns), "ns"))
             rec.log(path, *entities, strict=True)
 
     def _send_columns(self, path: str, indexes: list[Any], columns: Any) -> None:
@@ -746,11 +327,11 @@ class Recorder:
             self._sleeper_size = (sw, sh)
 
             strips = [np.array([[0.0, 0.0], [width, 0.0]]), np.array([[width, 0.0], [width, height]])]
-            colors = [_COLOR_WALL, _COLOR_WALL]
+            colors = [COLOR_WALL, COLOR_WALL]
             labels = ["floor", "side wall"]
-            for dash in _dashed_segments((0.0, 0.0), (0.0, height)):
+            for dash in dashed_segments((0.0, 0.0), (0.0, height)):
                 strips.append(dash)
-                colors.append(_COLOR_SYMMETRY)
+                colors.append(COLOR_SYMMETRY)
                 labels.append("symmetry plane")
             self._log_static(
                 PATH_WALLS,
@@ -792,7 +373,7 @@ class Recorder:
             return colormap_viridis((grain_value - lo) / span)
         if grain_contact_count is not None:
             return colors_by_contact_count(grain_contact_count)
-        return np.tile(np.array(_COLOR_GRAIN, dtype=np.uint8), (n, 1))
+        return np.tile(np.array(COLOR_GRAIN, dtype=np.uint8), (n, 1))
 
     def log_frame(
         self,
@@ -870,12 +451,12 @@ class Recorder:
             if sleeper_y is not None:
                 y = float(sleeper_y)
                 sw, sh = self._sleeper_size
-                box = rr.Boxes2D(mins=[[0.0, y]], sizes=[[sw, sh]], colors=[_COLOR_SLEEPER], labels=["sleeper"])
+                box = rr.Boxes2D(mins=[[0.0, y]], sizes=[[sw, sh]], colors=[COLOR_SLEEPER], labels=["sleeper"])
                 self._log_at(PATH_SLEEPER, t_ns, box, rr.AnyValues(y=pa.array([y], pa.float64())))
 
             if contact_segments is not None:
                 seg = np.asarray(contact_segments, dtype=np.float64).reshape(-1, 2, 2)
-                self._log_at(PATH_CONTACTS, t_ns, rr.LineStrips2D(seg, colors=[_COLOR_CONTACT] * len(seg)))
+                self._log_at(PATH_CONTACTS, t_ns, rr.LineStrips2D(seg, colors=[COLOR_CONTACT] * len(seg)))
             self._maybe_flush()
 
     # ---------------------------------------------------------------- scalars
@@ -909,7 +490,7 @@ class Recorder:
                       series: Mapping[str, np.ndarray], units: Mapping[str, str] | None) -> None:
         """One column chunk of float64 scalars an entity, each of the index's ``shape``."""
         for path, values in series.items():
-            path = _entity_path(path)
+            path = entity_path(path)
             v = np.atleast_1d(np.asarray(values, dtype=np.float64))
             if v.shape != shape:
                 raise ValueError(f"{caller}: '{path}' has shape {v.shape}, the index has {shape}")
@@ -935,7 +516,7 @@ class Recorder:
             if not np.issubdtype(nn.dtype, np.integer):
                 if not np.all(nn == np.rint(nn)):
                     raise ValueError("log_cycles: n must hold integers")
-            index = [rr.TimeColumn("cycle", sequence=nn.astype(np.int64))]
+            index = [rr.TimeColumn(TIMELINE_CYCLE, sequence=nn.astype(np.int64))]
             self._send_scalars("log_cycles", index, nn.shape, series, units)
             self._maybe_flush()
 
@@ -970,10 +551,10 @@ class Recorder:
             del starts
             if self._n_grains is not None:
                 boundary = np.any(ij >= self._n_grains, axis=1)
-                colors = np.where(boundary[:, None], np.array(_COLOR_OPEN_BOUNDARY, np.uint8), np.array(_COLOR_OPEN_GRAIN, np.uint8))
+                colors = np.where(boundary[:, None], np.array(COLOR_OPEN_BOUNDARY, np.uint8), np.array(COLOR_OPEN_GRAIN, np.uint8))
             else:
-                colors = np.tile(np.array(_COLOR_OPEN_GRAIN, np.uint8), (len(p), 1))
-            index = [rr.TimeColumn("time", duration=times.astype("timedelta64[ns]"))]
+                colors = np.tile(np.array(COLOR_OPEN_GRAIN, np.uint8), (len(p), 1))
+            index = [rr.TimeColumn(TIMELINE_TIME, duration=times.astype("timedelta64[ns]"))]
             radii = np.full(len(p), rr.Radius.ui_points(4.0), dtype=np.float32)
             points = rr.Points2D.columns(positions=p.astype(np.float32), colors=colors, radii=radii).partition(lengths)
             exact = rr.AnyValues.columns(
@@ -1007,7 +588,7 @@ class Recorder:
         """
         with self._lock:
             self._check_open()
-            path = _entity_path(name if name.startswith("/") else f"{PATH_FIELDS}/{name}")
+            path = entity_path(name if name.startswith("/") else f"{PATH_FIELDS}/{name}")
             v = np.asarray(values_2d, dtype=np.float64)
             if v.ndim != 2:
                 raise ValueError(f"log_field: values_2d must be 2-D, got shape {v.shape}")
@@ -1038,7 +619,7 @@ class Recorder:
             for rec in self._streams:
                 rec.reset_time()
                 if at is not None:
-                    rec.set_time("time", duration=np.timedelta64(int(seconds_to_ns(at)), "ns"))
+                    rec.set_time(TIMELINE_TIME, duration=np.timedelta64(int(seconds_to_ns(at)), "ns"))
                 rec.log(PATH_LOG, rr.TextLog(str(text), level=str(level)), strict=True)
             self._maybe_flush()
 
@@ -1056,8 +637,7 @@ class Recorder:
         """Add a run summary property ``name`` (component ``value``), e.g. final settlement, m."""
         with self._lock:
             self._check_open()
-            if name in (PROPERTY_SCENE, PROPERTY_VERSION, PROPERTY_SCHEMA, PROPERTY_STOP_REASON, PROPERTY_OK,
-                        PROPERTY_PROVENANCE):
+            if name in RESERVED_PROPERTIES:
                 raise RecordingError(f"set_property: '{name}' is reserved by the recorder")
             self._send_property(name, typed_values({"value": value}))
             self._maybe_flush()
@@ -1075,16 +655,13 @@ class Recorder:
         """
         with self._lock:
             if self._closed:
-                return self._size
+                return self._rrd.size
             try:
-                self._append(self._binary.read(flush=True))
+                self._rrd.append(self._binary.read(flush=True))
             except (OSError, RuntimeError) as exc:
                 self._write_failed(exc)
             self._flushed_t = self._latest_t
-            if pin:
-                self._boundaries.clear()
-            if not self._boundaries or self._boundaries[-1][0] != self._size:
-                self._boundaries.append((self._size, self._flushed_t))
+            self._rrd.mark(self._flushed_t, pin)
             if self._viewer is not None:
                 try:
                     self._viewer.flush(timeout_sec=0.0)
@@ -1093,26 +670,12 @@ class Recorder:
                         warnings.warn(f"Recorder: viewer stream failed ({exc}); the file is unaffected", RuntimeWarning, stacklevel=2)
                     self._viewer_failed = True
             self._last_flush = _time.monotonic()
-            return self._size
+            return self._rrd.size
 
     @property
     def size(self) -> int:
         """Length of the file in bytes at the last complete flush."""
-        return self._size
-
-    def _append(self, blob: bytes | None) -> None:
-        """Append the messages of an encoded stream (from the header on, for a new file)."""
-        if not blob:
-            return
-        if self._header is None:  # a new file: it starts with the stream's header
-            self._header = bytes(blob[:RRD_HEADER_BYTES])
-            data = memoryview(self._header + rrd_messages(blob, self._header))
-        else:
-            data = memoryview(rrd_messages(blob, self._header))
-        while data:
-            n = os.write(self._fd, data)
-            data = data[n:]
-        self._size = os.lseek(self._fd, 0, os.SEEK_CUR)
+        return self._rrd.size
 
     def _write_failed(self, exc: BaseException) -> None:
         """The file cannot be written: keep it readable, say why when possible, close, raise."""
@@ -1125,25 +688,9 @@ class Recorder:
             self._file.disconnect()
         except Exception:
             pass
-        if self._fd is not None:
-            os.close(self._fd)
-            self._fd = None
-        # Say why the run stopped: at the last flush when there is room for it, else after an
-        # earlier one (the newest unpinned data give way to the reason, pinned bytes never do).
-        said = False
         reason = f"error: RecordingError: cannot write the recording ({cause})"
-        t = getattr(self, "_flushed_t", None)
-        try:
-            os.truncate(self.path, self._size)  # drop a message cut off by the failed write
-            while self._size >= RRD_HEADER_BYTES:
-                said = self._append_reason(reason)
-                if said or len(self._boundaries) < 2:
-                    break
-                self._boundaries.pop()
-                self._size, t = self._boundaries[-1]
-                os.truncate(self.path, self._size)
-        except OSError:
-            pass
+        said, t = self._rrd.fail(lambda: self._reason_messages(reason),
+                                 getattr(self, "_flushed_t", None))
         if self._viewer is not None:
             try:
                 self._viewer.disconnect()
@@ -1156,8 +703,9 @@ class Recorder:
             + (" and says why it stopped" if said else " (no room was left to write why it stopped)")
         ) from None
 
-    def _append_reason(self, reason: str) -> bool:
-        """Append ``/run/status`` and the stop properties after the last complete flush."""
+    def _reason_messages(self, reason: str) -> bytes:
+        """The encoded ``/run/status`` and stop properties of a run that stopped for ``reason``,
+        as messages to append to this file."""
         rec = rr.RecordingStream(APPLICATION_ID, recording_id=self.recording_id)
         stream = rec.binary_stream()
         rec.send_recording_start_time_nanos(self.start_time_ns)  # not this stream's own
@@ -1168,17 +716,7 @@ class Recorder:
                 rec.log(entity, *values, static=True, strict=True)
         blob = stream.read(flush=True)
         rec.disconnect()
-        data = rrd_messages(blob, self._header)
-        try:
-            with open(self.path, "r+b") as f:
-                f.seek(self._size)
-                f.write(data)
-                f.flush()
-        except OSError:
-            os.truncate(self.path, self._size)
-            return False
-        self._size += len(data)
-        return True
+        return rrd_messages(blob, self._rrd.header)
 
     @staticmethod
     def _status_messages(reason: str, ok: bool) -> list[tuple[str | None, tuple[Any, ...]]]:
@@ -1208,56 +746,11 @@ class Recorder:
                     rec.send_recording_start_time_nanos(self.start_time_ns)
 
     def add_footer(self) -> bool:
-        """Rewrite the closed file as one stream ending in Rerun's footer; False if skipped.
-
-        The chunks are read back and encoded again in one go (in memory, so only up to
-        :data:`FOOTER_MAX_BYTES`), written beside the file and renamed over it: the file is
-        whole at every moment. Skipped, keeping the file as it is, when the folder has less
-        free space than twice the file or anything goes wrong.
-        """
-        import resource
-
+        """Rewrite the closed file as one stream ending in Rerun's footer; False if skipped
+        (:meth:`tigrain.io.rrd.RrdFile.add_footer`)."""
         if not self._closed:
             raise RecordingError("add_footer: close the recording first")
-        size = self._size
-        if size > FOOTER_MAX_BYTES:
-            return False
-        try:
-            st = os.statvfs(self.path.parent)
-            soft, _ = resource.getrlimit(resource.RLIMIT_FSIZE)
-        except (OSError, ValueError):
-            return False
-        if st.f_bavail * st.f_frsize < 2 * size or (soft != resource.RLIM_INFINITY and soft < 2 * size):
-            return False
-        tmp = self.path.with_name(self.path.name + ".footer")
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # "no footer" (that is the point)
-                reader = rr.chunk.RrdReader(self.path)
-                store = next(s for s in reader.recordings() if s.recording_id == self.recording_id)
-                rec = rr.RecordingStream(APPLICATION_ID, recording_id=self.recording_id)
-                stream = rec.binary_stream()
-                rec.send_blueprint(make_blueprint(), make_active=False, make_default=True)
-                for chunk in reader.stream(store=store):
-                    rec.send_chunks(chunk)
-                rec.send_recording_start_time_nanos(self.start_time_ns)
-                blob = stream.read(flush=True)
-                rec.disconnect()
-            if not blob or b"RRF2FOOT" not in blob[-16:]:
-                return False
-            with open(tmp, "wb") as f:
-                f.write(blob)
-            os.replace(tmp, self.path)
-        except BaseException as exc:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            if not isinstance(exc, Exception):
-                raise  # an interrupt: the file is as it was
-            return False
-        self._size = len(blob)
-        return True
+        return self._rrd.add_footer(self.recording_id, self.start_time_ns)
 
     @property
     def closed(self) -> bool:
@@ -1285,8 +778,7 @@ class Recorder:
             self._closed = True
             atexit.unregister(self._close_at_exit)
             self._file.disconnect()
-            os.close(self._fd)
-            self._fd = None
+            self._rrd.close()
             if ok if footer is None else footer:
                 self.add_footer()
             if self._viewer is not None:
@@ -1316,32 +808,3 @@ class Recorder:
     def __repr__(self) -> str:
         state = "closed" if self._closed else "open"
         return f"Recorder('{self.path}', recording_id='{self.recording_id}', {state})"
-
-
-def _entity_path(path: str) -> str:
-    """Entity paths always start with '/'."""
-    path = str(path).strip()
-    if not path or path == "/":
-        raise ValueError(f"invalid entity path {path!r}")
-    return path if path.startswith("/") else f"/{path}"
-
-
-__all__ = [
-    "APPLICATION_ID",
-    "BOUNDARY_NAMES",
-    "ENTITY_DOCS",
-    "Recorder",
-    "StopSignal",
-    "check_append_path",
-    "check_output_path",
-    "colormap_viridis",
-    "flatten_scene",
-    "grain_outlines_world",
-    "has_display",
-    "install_stop_handlers",
-    "make_blueprint",
-    "rrd_messages",
-    "save_blueprint",
-    "typed_values",
-]
-

@@ -16,7 +16,7 @@ import subprocess
 from importlib import metadata
 from pathlib import Path
 
-from . import __version__
+from .. import __version__
 
 #: The environment variables of ``tigrain.runtime`` that change how the kernels are compiled
 #: (and so may change the bits of a result) or how many threads run them; recorded when set.
@@ -29,7 +29,9 @@ _PACKAGES = {"numpy": "numpy", "scipy": "scipy", "taichi": "taichi", "rerun_sdk"
 def _source_root() -> Path:
     """The folder that holds the ``tigrain`` package (a checkout's root for an editable or
     source install; site-packages for a wheel)."""
-    return Path(__file__).resolve().parent.parent
+    from .. import __file__ as package_init
+
+    return Path(package_init).resolve().parent.parent
 
 
 def _git(root: Path, *args: str) -> str | None:

@@ -1,0 +1,260 @@
+"""What a worker process does with the runs it is given: run them, log them, read them back.
+
+:func:`execute_batch` is the function a Dask worker (or the serial mode) calls on a list of
+tasks (:func:`make_task`: plain data). Each run's output goes to its log file; a run that raises
+is reported failed with its traceback in its log, so one failure never stops the others; a
+completed run is read back for its table readings. Taichi is imported only here (through
+:mod:`tigrain.run`), so planning, resuming and the tables never pay for it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import socket
+import sys
+import threading
+import time as wallclock
+import tomllib
+import traceback
+from pathlib import Path
+from typing import Any, Callable
+
+from ..errors import TigrainError
+from ..scene import scene_from_dict, scene_to_toml
+from .plan import RunSpec
+
+__all__ = ["WORKER_ENV", "SETUPS_FOLDER", "make_task", "execute_batch"]
+
+#: Environment of the worker processes: one thread each (the processes are the parallelism).
+#: ``TI_ENABLE_PYBUF=0``: Taichi would otherwise see the redirected ``sys.stdout`` of a run
+#: (its progress goes to the run's log) as a notebook and wrap every kernel call.
+WORKER_ENV = {"TIGRAIN_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1",
+              "MKL_NUM_THREADS": "1", "TI_ENABLE_PYBUF": "0"}
+
+#: One run at a time per process: Taichi's runtime and the compiled engines are per process,
+#: so a worker with several threads must not run two scenes at once.
+_PROCESS_LOCK = threading.Lock()
+
+
+class _LogStream:
+    """A text stream appending to a run's log file (and optionally echoing elsewhere)."""
+
+    def __init__(self, path: Path, echo=None):
+        self.fh = open(path, "a", encoding="utf-8", buffering=1)
+        self.echo = echo
+
+    def write(self, text: str) -> int:
+        self.fh.write(text)
+        if self.echo is not None:
+            self.echo.write(text)
+        return len(text)
+
+    def flush(self) -> None:
+        self.fh.flush()
+        if self.echo is not None:
+            self.echo.flush()
+
+    def isatty(self) -> bool:
+        return False
+
+    def close(self) -> None:
+        self.fh.close()
+
+
+#: The folder, in a sweep's output folder, of the set-ups its runs share (tigrain.setups).
+SETUPS_FOLDER = "setups"
+
+
+def make_task(spec: RunSpec, shared_setups: bool = True) -> dict[str, Any]:
+    """What a worker needs of a run: plain data (the scene as its resolved TOML)."""
+    setups = spec.path.parent.resolve() / SETUPS_FOLDER if shared_setups else None
+    return {"run_id": spec.run_id, "scene_toml": scene_to_toml(spec.scene),
+            "path": str(spec.path.resolve()), "log": str(spec.log.resolve()),
+            "setups": None if setups is None else str(setups)}
+
+
+def execute_batch(tasks: list[dict[str, Any]],
+                  readings: Callable[[Path], dict[str, Any]] | None = None,
+                  in_process: bool = False, echo: bool = True) -> list[dict[str, Any]]:
+    """Run the tasks (each a run of :func:`_task`) in this process; one outcome dict each.
+
+    This is the function the workers call: it sets :data:`WORKER_ENV` where unset and sends
+    each run's output (progress lines, Taichi's banners) to the run's log file.
+    ``in_process`` (the serial mode) leaves the environment and stdout alone and, with
+    ``echo``, copies the progress lines to stderr as well. A run that raises is caught and
+    reported as ``{"status": "failed", "error": ...}`` with its traceback in the log, so one
+    failure never stops the others. The outcome of a completed run carries its table readings
+    (``readings(path)``, a :class:`~tigrain.sweep.plan.Reader`'s; None: not read back).
+
+    Batching: a batch holds runs sharing one compile key (:func:`tigrain.scene.compile_key`,
+    :func:`batches`). Several fresh runs go as the scenes of one Simulation
+    (:func:`tigrain.run.run_batch`); a run with a checkpoint to resume goes alone.
+    """
+    if not in_process:
+        for k, v in WORKER_ENV.items():  # an existing cluster's workers may not have them
+            os.environ.setdefault(k, v)
+    with _PROCESS_LOCK:
+        fresh = [t for t in tasks if not _resumable_task(t)] if len(tasks) > 1 else []
+        outcomes = {t["run_id"]: _execute_one(t, readings, in_process, echo)
+                    for t in tasks if t not in fresh or len(fresh) == 1}
+        if len(fresh) > 1:
+            outcomes.update(zip([t["run_id"] for t in fresh],
+                                _execute_together(fresh, readings, in_process, echo)))
+        return [outcomes[t["run_id"]] for t in tasks]
+
+
+def _resumable_task(task: dict[str, Any]) -> bool:
+    """Whether a task's run resumes from a checkpoint (then it runs alone); a scene that
+    does not even load is left to :func:`_execute_one`, which reports it."""
+    try:
+        scene = scene_from_dict(tomllib.loads(task["scene_toml"]))
+    except (TigrainError, tomllib.TOMLDecodeError):
+        return True
+    return _resumable(Path(task["path"]), scene)
+
+
+class _Tee:
+    """A text stream writing to several (the logs of a batch's runs)."""
+
+    def __init__(self, streams):
+        self.streams = list(streams)
+
+    def write(self, text: str) -> int:
+        for st in self.streams:
+            st.write(text)
+        return len(text)
+
+    def flush(self) -> None:
+        for st in self.streams:
+            st.flush()
+
+    def isatty(self) -> bool:
+        return False
+
+
+def _execute_together(tasks: list[dict[str, Any]], readings, in_process: bool,
+                      echo: bool) -> list[dict[str, Any]]:
+    """Fresh runs of one compile key as one batch (``tigrain.run.run_batch``); each log
+    gets the batch's lines. A run that fails stops the batch: it is reported failed and the
+    others run again as a batch without it (their recordings restarted); an error that
+    names no run has each run again alone."""
+    t0 = wallclock.perf_counter()
+    ids = [t["run_id"] for t in tasks]
+    paths = [Path(t["path"]) for t in tasks]
+    streams = [_LogStream(Path(t["log"])) for t in tasks]
+    tee = _Tee(streams)
+    if in_process and echo:
+        tee.streams.append(sys.stderr)
+    tee.write(f"started {', '.join(ids)} as one batch of {len(tasks)} on "
+              f"{socket.gethostname()} (pid {os.getpid()})\n")
+    failure: Exception | None = None
+    try:
+        scenes = [scene_from_dict(tomllib.loads(t["scene_toml"])) for t in tasks]
+        for path in paths:
+            path.unlink(missing_ok=True)  # an interrupted or stale recording: anew
+        with contextlib.redirect_stderr(tee), (
+                contextlib.nullcontext() if in_process else contextlib.redirect_stdout(tee)):
+            from ..run import run_batch
+
+            run_batch(scenes, paths, progress=True)
+    except Exception as exc:  # noqa: BLE001 - reported below, run by run
+        failure = exc
+    wall = wallclock.perf_counter() - t0
+    k = getattr(failure, "scene_index", None)  # a SimulationError names its scene
+    if failure is not None and not (isinstance(k, int) and 0 <= k < len(tasks)):
+        tee.write("".join(traceback.format_exception(failure)))
+        tee.write(f"the batch stopped ({type(failure).__name__}: {failure}); each run "
+                  "again alone\n")
+        for st in streams:
+            st.close()
+        return [_execute_one(t, readings, in_process, echo) for t in tasks]
+    if failure is not None:
+        failed = _outcome(ids[k], "failed", wall, f"{type(failure).__name__}: {failure}")
+        streams[k].write("".join(traceback.format_exception(failure)))
+        streams[k].write(f"failed after {wall:.1f} s: {failed['error']}\n")
+        for j, st in enumerate(streams):
+            if j != k:
+                st.write(f"the batch stopped at a failure of {ids[k]}; running again without "
+                         "it\n")
+            st.close()
+        rest = [t for j, t in enumerate(tasks) if j != k]
+        again = (_execute_together(rest, readings, in_process, echo) if len(rest) > 1
+                 else [_execute_one(t, readings, in_process, echo) for t in rest])
+        return again[:k] + [failed] + again[k:]
+    outcomes = []
+    for run_id, path, st in zip(ids, paths, streams):
+        outcome = _read_back(_outcome(run_id, "completed", wall), path, readings)
+        st.write(f"completed after {wall:.1f} s (the batch's wall time)"
+                 + (f": {outcome['error']}" if outcome["error"] else "") + "\n")
+        st.close()
+        outcomes.append(outcome)
+    return outcomes
+
+
+def _outcome(run_id: str, status: str, wall_time_s: float | None = None,
+             error: str | None = None) -> dict[str, Any]:
+    """What a worker reports of one run (:func:`execute_batch`)."""
+    return {"run_id": run_id, "status": status, "error": error, "wall_time_s": wall_time_s,
+            "readings": None}
+
+
+def _read_back(outcome: dict[str, Any], path: Path, readings) -> dict[str, Any]:
+    """A completed run's table readings from its recording (an error if it does not read)."""
+    if readings is None:
+        return outcome
+    try:
+        outcome["readings"] = readings(path)
+    except Exception as exc:  # noqa: BLE001 - the run itself completed
+        outcome["error"] = f"reading the recording back failed: {type(exc).__name__}: {exc}"
+    return outcome
+
+
+def _resumable(path: Path, scene) -> bool:
+    """Whether the interrupted recording at ``path`` has a checkpoint of this very scene
+    (``tigrain.run.check_resume``), so that the run goes on from it."""
+    from ..run import check_resume
+
+    if not path.exists():
+        return False
+    try:
+        saved, _, _ = check_resume(path)
+    except TigrainError:
+        return False
+    return scene_to_toml(saved) == scene_to_toml(scene)
+
+
+def _execute_one(task: dict[str, Any], readings, in_process: bool,
+                 echo: bool) -> dict[str, Any]:
+    path, log = Path(task["path"]), Path(task["log"])
+    t0 = wallclock.perf_counter()
+    stream = _LogStream(log, echo=sys.stderr if in_process and echo else None)
+    stream.write(f"started {task['run_id']} on {socket.gethostname()} (pid {os.getpid()})\n")
+    outcome = _outcome(task["run_id"], "failed")
+    try:
+        scene = scene_from_dict(tomllib.loads(task["scene_toml"]))
+        # The run's progress lines (a plain stream: no bar) and Taichi's banners go to the log.
+        with contextlib.redirect_stderr(stream), (
+                contextlib.nullcontext() if in_process else contextlib.redirect_stdout(stream)):
+            from ..run import resume_run, run_scene
+
+            if _resumable(path, scene):
+                stream.write("resuming from its checkpoint\n")
+                resume_run(path, progress=True)
+            else:
+                path.unlink(missing_ok=True)  # an interrupted or stale recording: anew
+                run_scene(scene, path, progress=True, setups=task.get("setups"))
+        outcome["wall_time_s"] = wallclock.perf_counter() - t0
+        outcome["status"] = "completed"
+        _read_back(outcome, path, readings)
+    except Exception as exc:  # noqa: BLE001 - reported, the sweep goes on
+        outcome["wall_time_s"] = wallclock.perf_counter() - t0
+        outcome["error"] = f"{type(exc).__name__}: {exc}"
+        stream.write(traceback.format_exc())
+    finally:
+        stream.write(f"{outcome['status']} after {wallclock.perf_counter() - t0:.1f} s"
+                     + (f": {outcome['error']}" if outcome["error"] else "") + "\n")
+        stream.close()
+    return outcome
+
+
