@@ -93,7 +93,7 @@ def settled_batch(scenes):
     that the deposition and the static load do not use: the load's amplitude and
     frequency) each holding the first scene's bed after deposition and static load. The
     bed is deposited once and cached; returns (simulation, cache path)."""
-    from tigrain.simulation import Simulation
+    from tigrain.protocol.simulation import Simulation
 
     scene = scenes[0]
     n_scenes = len(scenes)
@@ -143,7 +143,7 @@ def _replicate(sim, single_path: Path) -> None:
     """Fill every scene of a batch with the state of a one-scene checkpoint."""
     import numpy as np
 
-    from tigrain.simulation import read_state
+    from tigrain.protocol.checkpoint import read_state
 
     meta, arrays, params = read_state(single_path, 1)
     S = len(sim.states)
@@ -152,7 +152,7 @@ def _replicate(sim, single_path: Path) -> None:
                                for k, v in arrays.items()})
     sim.params = np.repeat(params, S, axis=0)
     sim.restore_host(meta["host"] * S)
-    sim._push_params()
+    sim.push_params()
 
 
 def timed_segment(sim, steps: int, dt: float) -> float:
@@ -263,7 +263,7 @@ def measure_scale(scene_path: str, overrides: list[str], n_grains: int, steps: i
     """Time one scene of ``n_grains`` grains tiled from the settled bed (the scale case)."""
     from tigrain import runtime
     from tigrain.scene import load_scene
-    from tigrain.simulation import Simulation
+    from tigrain.protocol.simulation import Simulation
 
     # the bed deposited under gravity alone: removing a sleeper's load would release its
     # elastic energy and loosen the copies

@@ -31,7 +31,8 @@ def _child(scene_path, base, overrides, cycles, bed, queue):
     os.environ["TIGRAIN_THREADS"] = "1"
     try:
         from tigrain.scene import load_scene
-        from tigrain.simulation import SampleLog, Simulation
+        from tigrain.protocol.observers import SampleLog
+        from tigrain.protocol.simulation import Simulation
 
         scene = load_scene(scene_path, [*base, *overrides, f"load.cycles={cycles}"])
         obs = SampleLog(timeline=None)  # cycle values only

@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 
 from apps.bench import settled_batch  # noqa: E402
 from tigrain.scene import G, load_scene  # noqa: E402
-from tigrain.simulation import Observer  # noqa: E402
+from tigrain.protocol.observers import Observer  # noqa: E402
 
 
 class Measure(Observer):

@@ -57,7 +57,8 @@ sys.path.insert(0, str(ROOT))
 
 from analysis.settlement import fit_log_law  # noqa: E402
 from tigrain.scene import load_scene  # noqa: E402
-from tigrain.simulation import SampleLog, Simulation  # noqa: E402
+from tigrain.protocol.observers import SampleLog
+from tigrain.protocol.simulation import Simulation  # noqa: E402
 
 
 def ensemble_stats(h: np.ndarray) -> dict:

@@ -24,7 +24,7 @@ def main() -> None:
 
     from apps.bench import settled_batch, settled_cache_path, tiled_bed
     from tigrain.scene import load_scene
-    from tigrain.simulation import Simulation
+    from tigrain.protocol.simulation import Simulation
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--grains", type=int, default=11200)

@@ -29,7 +29,7 @@ def main() -> int:
     import test_deposition as td
     from conftest import bed_scene
     from tigrain.scene import G
-    from tigrain.simulation import Simulation
+    from tigrain.protocol.simulation import Simulation
 
     sim = Simulation(bed_scene(f"seed={a.seed}"))
     sim.deposit()

@@ -40,7 +40,7 @@ def record(out: str, checkpoint: str) -> None:
     from conftest import bed_scene
     from tigrain.engine import Engine
     from tigrain.scene import load_scene
-    from tigrain.simulation import Simulation
+    from tigrain.protocol.simulation import Simulation
 
     res = {}
     sim = Simulation(load_scene("assets/scenes/partial.toml"))

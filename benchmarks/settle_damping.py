@@ -35,7 +35,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from analysis.settlement import fit_log_law  # noqa: E402
 from tigrain.errors import SimulationError  # noqa: E402
 from tigrain.scene import load_scene  # noqa: E402
-from tigrain.simulation import SampleLog, Simulation  # noqa: E402
+from tigrain.protocol.observers import SampleLog
+from tigrain.protocol.simulation import Simulation  # noqa: E402
 
 
 def use_damping(sim: Simulation, damping: str) -> None:

@@ -29,7 +29,8 @@ sys.path.insert(0, str(ROOT))
 from tigrain.energy import balance_error, energy_through  # noqa: E402
 from tigrain.errors import SimulationError  # noqa: E402
 from tigrain.scene import critical_time_step, load_scene  # noqa: E402
-from tigrain.simulation import SampleLog, Simulation  # noqa: E402
+from tigrain.protocol.observers import SampleLog
+from tigrain.protocol.simulation import Simulation  # noqa: E402
 
 QUICK = str(ROOT / "assets" / "scenes" / "quick.toml")
 BASE = ("record.energy=true", "contact.friction=on", "load.cycles=3",

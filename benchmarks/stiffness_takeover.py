@@ -23,7 +23,7 @@ sys.path.insert(0, str(ROOT))
 
 from apps.bench import settled_batch  # noqa: E402
 from tigrain.scene import load_scene  # noqa: E402
-from tigrain.simulation import Simulation  # noqa: E402
+from tigrain.protocol.simulation import Simulation  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -41,7 +41,8 @@ from ensemble import paired_differences  # noqa: E402
 from tigrain.engine import SYMMETRY, Engine  # noqa: E402
 from tigrain.errors import SimulationError  # noqa: E402
 from tigrain.scene import load_scene  # noqa: E402
-from tigrain.simulation import SampleLog, Simulation  # noqa: E402
+from tigrain.protocol.observers import SampleLog
+from tigrain.protocol.simulation import Simulation  # noqa: E402
 
 SETTINGS = (True, False)  # the default first: it sets the beds up
 

@@ -15,7 +15,7 @@ from conftest import bed_scene, two_grain_scene
 from tigrain.errors import SceneError
 from tigrain.scene import compile_key
 from tigrain.physics.shapes import centred, ellipse_hexagon
-from tigrain.simulation import _ENGINES, Simulation, layout_for
+from tigrain.protocol.simulation import _ENGINES, Simulation, layout_for
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -13,7 +13,7 @@ import pytest
 from conftest import bed_scene
 from tigrain.engine import FLOOR, SYMMETRY, WALL
 from tigrain.scene import G
-from tigrain.simulation import Simulation
+from tigrain.protocol.simulation import Simulation
 
 
 @pytest.fixture(scope="module")
@@ -115,7 +115,7 @@ def test_no_grain_outside_the_container(bed):
 def test_sleeper_is_placed_on_the_outline_not_only_the_vertices_under_it():
     """A grain straddling the sleeper's edge reaches highest where its edge crosses
     x = x_R, above each of its vertices under the sleeper: the sleeper goes there."""
-    from tigrain.simulation import outline_top
+    from tigrain.protocol.simulation import outline_top
 
     x_r = 0.025
     # seed 4 of quick.toml at dt 5e-7 s: grain 34 after deposition

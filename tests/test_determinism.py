@@ -173,7 +173,7 @@ def test_scene_in_a_batch_records_what_it_records_alone(tmp_path_factory, tmp_pa
     from tigrain.io.recorder import Recorder
     from tigrain.run import Fanout, RecordingObserver, set_setup_properties
     from tigrain.scene import load_scene, scene_to_flat, scene_to_toml
-    from tigrain.simulation import Simulation
+    from tigrain.protocol.simulation import Simulation
 
     alone = load_run(reference(tmp_path_factory))
     overrides = [f"load.cycles={CYCLES}", f"record.checkpoint_cycles={CHECKPOINT_EVERY}"]

@@ -25,7 +25,8 @@ from conftest import TWO_GRAINS, rectangle
 from tigrain.energy import balance_error
 from tigrain.scene import G, load_scene
 from tigrain.physics.shapes import centred, ellipse_hexagon
-from tigrain.simulation import SampleLog, Simulation
+from tigrain.protocol.observers import SampleLog
+from tigrain.protocol.simulation import Simulation
 
 ENERGY = (*TWO_GRAINS, "record.energy=true", "solver.integrator=verlet",
           "contact.sliding=paper")

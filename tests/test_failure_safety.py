@@ -95,9 +95,9 @@ def assert_prefix_of(stopped, full) -> None:
 
 def check_resumed(out: Path, stopped, full) -> None:
     """Resume ``out`` (the recording ``stopped`` read back) and compare with ``full``."""
-    from tigrain.simulation import read_checkpoint
+    from tigrain.protocol.checkpoint import read_extra
 
-    at_cycle = read_checkpoint(checkpoint_of(out))[0]["cycles_done"]
+    at_cycle = read_extra(checkpoint_of(out))[0]["cycles_done"]
     done = resume(out)
     check_ok(done)
     resumed = load_run(out)
@@ -119,10 +119,10 @@ def check_resumed(out: Path, stopped, full) -> None:
 def kill_resumed_after_its_next_checkpoint(out: Path) -> int | None:
     """Resume ``out`` and SIGKILL it once it wrote a checkpoint of its own; return that
     checkpoint's cycle (None when the run completed first: no checkpoint was left to write)."""
-    from tigrain.simulation import read_checkpoint
+    from tigrain.protocol.checkpoint import read_extra
 
     def cycles_done() -> int:
-        return read_checkpoint(checkpoint_of(out))[0]["cycles_done"]
+        return read_extra(checkpoint_of(out))[0]["cycles_done"]
 
     first = cycles_done()
     proc = subprocess.Popen(command("run", "--resume", str(out), "--no-progress"), cwd=ROOT,
@@ -339,7 +339,7 @@ def test_full_disk_stops_cleanly_and_resume_completes(tmp_path_factory, tmp_path
         import resource, signal, sys
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         room = int(sys.argv[1])
-        from tigrain.simulation import Simulation
+        from tigrain.protocol.simulation import Simulation
         save = Simulation.save_checkpoint
 
         def limited(self, path, meta, arrays):

@@ -21,7 +21,8 @@ import pytest
 from tigrain.energy import balance_error, energy_through
 from tigrain.errors import SceneError
 from tigrain.scene import G, critical_time_step, load_scene
-from tigrain.simulation import SampleLog, Simulation
+from tigrain.protocol.observers import SampleLog
+from tigrain.protocol.simulation import Simulation
 
 QUICK = "assets/scenes/quick.toml"
 BASE = ("record.energy=true", "contact.friction=on", "load.cycles=3")

@@ -49,7 +49,7 @@ import taichi as ti
 from conftest import rectangle, two_grain_scene
 from tigrain import runtime
 from tigrain.physics.integrators import gear_correct, gear_predict, verlet_correct, verlet_predict
-from tigrain.simulation import Simulation
+from tigrain.protocol.simulation import Simulation
 
 vec3 = ti.math.vec3
 

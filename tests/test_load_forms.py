@@ -21,7 +21,7 @@ import pytest
 import test_reference_dem as refdem
 from tigrain.errors import SceneError
 from tigrain.scene import load_scene
-from tigrain.simulation import Simulation
+from tigrain.protocol.simulation import Simulation
 
 FORMS = ("sine", "haversine", "clipped")
 DATA = Path(__file__).parent / "data"

@@ -28,7 +28,7 @@ from tigrain.engine import FLOOR, SYMMETRY, WALL, Engine
 from tigrain.scene import G
 from tigrain import simulation
 from tigrain.scene import load_scene
-from tigrain.simulation import Simulation
+from tigrain.protocol.simulation import Simulation
 
 
 def listed_pairs(sim):

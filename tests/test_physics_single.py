@@ -19,7 +19,7 @@ from conftest import rectangle, two_grain_scene
 from tigrain.engine import FLOOR, SYMMETRY
 from tigrain.scene import G
 from tigrain.physics.shapes import centred, ellipse_hexagon
-from tigrain.simulation import Simulation
+from tigrain.protocol.simulation import Simulation
 
 N = 2
 X0, X1 = 0.02, 0.05  # m, the two grains' positions along the floor

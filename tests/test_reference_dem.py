@@ -26,7 +26,7 @@ from oracles import area, clip_polygon
 from reference_dem import FLOOR, SLEEPER, SYMMETRY, WALL, ReferenceDEM
 from tigrain.engine import Engine
 from tigrain.scene import G, load_scene
-from tigrain.simulation import Simulation
+from tigrain.protocol.simulation import Simulation
 
 N = 6
 STEPS, CHUNK = 5000, 500

@@ -15,7 +15,8 @@ import pytest
 from conftest import two_grain_scene
 from tigrain.errors import SimulationError
 from tigrain.scene import compile_key, load_scene
-from tigrain.simulation import Observer, Simulation, schedule_for
+from tigrain.protocol.observers import Observer
+from tigrain.protocol.simulation import Simulation, schedule_for
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = ROOT / "assets" / "scenes" / "quick.toml"

@@ -17,7 +17,8 @@ from conftest import bed_scene, rectangle
 from tigrain.engine import N_PARAMS, Engine
 from tigrain.errors import SceneError
 from tigrain.scene import G, load_scene
-from tigrain.simulation import Simulation, read_state
+from tigrain.protocol.simulation import Simulation
+from tigrain.protocol.checkpoint import read_state
 
 # two grains, no sleeper, no dashpot, no friction: a flat face bouncing on the floor's spring
 DAMPED = ("grains.count=2", "sleeper.enabled=false", "record.openings=false",
@@ -36,7 +37,7 @@ def swing_peaks(alpha: float, cycles: int = 4, dt: float = 2e-7):
     y_eq = np.array([2e-3, 3e-3]) - sag
     sim.set_state(0, pos=np.stack([[0.02, 0.05], y_eq - 0.5 * sag], axis=1))
     sim.params[0, Engine.P_DAMP] = alpha
-    sim._push_params()
+    sim.push_params()
     period = 2 * math.pi * math.sqrt(m.max() / sc.k_n)
     n = int(cycles * period / dt / 4)  # samples of 4 steps
     ys = np.empty((n, 2))

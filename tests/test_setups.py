@@ -14,7 +14,7 @@ from analysis.io import load_run
 from test_determinism import assert_same_data
 from tigrain.run import run_scene
 from tigrain.scene import load_scene
-from tigrain.setups import SETUP_FREE_KEYS, setup_key, setup_path
+from tigrain.protocol.setups import SETUP_FREE_KEYS, setup_key, setup_path
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENE = str(ROOT / "assets/scenes/quick.toml")
@@ -101,7 +101,8 @@ def test_paired_ensemble_beds_are_the_plain_runs_to_the_bit():
 
     import numpy as np
 
-    from tigrain.simulation import SampleLog, Simulation
+    from tigrain.protocol.observers import SampleLog
+    from tigrain.protocol.simulation import Simulation
 
     sys.path.insert(0, str(ROOT / "benchmarks"))
     import ensemble

@@ -33,10 +33,13 @@ from .energy import CHANNELS as BALANCE_CHANNELS
 from .energy import balance_error
 from .errors import RecordingError, TigrainError
 from .io.fields import MapGrid, default_cell
-from .io.schema import CYCLE_PATHS, ENERGY_PATHS, SAMPLE_PATHS, SCHEMA_VERSION, SETUP_PATHS
 from .io.provenance import process_entry, provenance, with_history
+from .io.schema import CYCLE_PATHS, ENERGY_PATHS, SAMPLE_PATHS, SCHEMA_VERSION, SETUP_PATHS
+from .protocol.checkpoint import read_extra
+from .protocol.observers import Fanout, Observer, Snapshot
+from .protocol.simulation import Simulation
 from .scene import Scene, scene_from_dict, scene_to_flat, scene_to_toml
-from .simulation import Observer, Simulation, Snapshot, read_checkpoint
+
 
 class _Columns:
     """Growing columns of float64 values, emptied on demand."""
@@ -293,23 +296,6 @@ class ProgressObserver(Observer):
         self._close_bar()
 
 
-class Fanout(Observer):
-    """Calls several observers in turn."""
-
-    def __init__(self, *observers):
-        self.observers = [o for o in observers if o is not None]
-
-    def __getattribute__(self, name):
-        if name.startswith("on_"):
-            obs = object.__getattribute__(self, "observers")
-
-            def call(*args, **kwargs):
-                for o in obs:
-                    getattr(o, name)(*args, **kwargs)
-            return call
-        return object.__getattribute__(self, name)
-
-
 @dataclass
 class RunResult:
     """What a finished (or stopped) run reports."""
@@ -380,7 +366,7 @@ def run_scene(scene: Scene, out: str | Path | None, *, cycles: int | None = None
     every that many load cycles (:func:`checkpoint_path`); :func:`resume_run` continues a
     run stopped after one. A checkpoint left by an earlier run at ``out`` is removed.
     ``setups``: a folder of set-ups shared by the runs of one bed
-    (:func:`tigrain.setups.shared_setup`): the set-up stored there for this scene's bed is
+    (:func:`tigrain.protocol.setups.shared_setup`): the set-up stored there for this scene's bed is
     taken, else made and stored.
     """
     return _run([scene], [out], cycles=cycles, progress=progress, spawn=spawn,
@@ -427,7 +413,7 @@ def check_resume(out: str | Path) -> tuple[Scene, dict, dict]:
             "stopped before its first checkpoint, or ran with record.checkpoint_cycles = 0); "
             "run the scene again without --resume")
     try:
-        extra, arrays = read_checkpoint(ckpt)
+        extra, arrays = read_extra(ckpt)
     except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError) as exc:
         raise RecordingError(f"cannot resume '{out}': checkpoint '{ckpt}' is not readable ({exc})"
                              ) from None
@@ -591,7 +577,7 @@ def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,
             recorders[0].restore_state(extra["recorder"])
         sim.observer = Fanout(*rec_obs, prog, *collectors)
         if resume is None and setups is not None and S == 1:
-            from .setups import shared_setup
+            from .protocol.setups import shared_setup
 
             shared_setup(sim, setups, progress=progress)
         elif resume is None:

@@ -59,7 +59,7 @@ def dispatch(todo: Sequence[RunSpec], *, reader: Reader | None = None,
 
     ``shared_setups``: a run alone (not in a batch) takes the set-up of its bed from
     ``DIR/setups`` when an earlier run of the same bed stored it, else makes and stores it
-    (:mod:`tigrain.setups`; the same results to the bit, without depositing the bed
+    (:mod:`tigrain.protocol.setups`; the same results to the bit, without depositing the bed
     again).
 
     ``batch``: up to that many runs of one compile key go to a worker together and run as

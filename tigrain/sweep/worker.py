@@ -62,7 +62,7 @@ class _LogStream:
         self.fh.close()
 
 
-#: The folder, in a sweep's output folder, of the set-ups its runs share (tigrain.setups).
+#: The folder, in a sweep's output folder, of the set-ups its runs share (tigrain.protocol.setups).
 SETUPS_FOLDER = "setups"
 
 

@@ -27,46 +27,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import runtime
-from .engine import (AC, CH, FAILURES, FLOOR, LOAD_FORMS, SLEEPER, SYMMETRY, WALL,
-                     BOUNDARY_NAMES, Engine, Layout, N_PARAMS, cell_grid)
-from .errors import SceneError, SimulationError
-from .physics.packing import grain_set, lattice_positions
-from .scene import G, Scene, compile_key
+from .. import runtime
+from ..engine import (AC, CH, FAILURES, LOAD_FORMS, Engine, Layout, N_PARAMS, cell_grid)
+from ..errors import SceneError, SimulationError
+from ..physics.packing import grain_set, lattice_positions
+from ..scene import G, Scene, compile_key
+from .checkpoint import jsonable, read_state, save_state
+from .observers import Observer, Snapshot
 
-
-@dataclass
-class Snapshot:
-    """State of one scene at one instant (SI units, numpy arrays)."""
-
-    time: float
-    pos: np.ndarray  # (N, 2) m
-    angle: np.ndarray  # (N,) rad
-    vel: np.ndarray  # (N, 3) m/s, m/s, rad/s
-    sleeper_y: float | None  # bottom face, m
-    contact_pairs: np.ndarray  # (M, 2) int: owner grain, other id (N + k for boundaries)
-    contact_points: np.ndarray  # (M, 2) m
-    contact_fn: np.ndarray  # (M,) N
-    contact_ft: np.ndarray  # (M,) N
-    contact_age: np.ndarray  # (M,) s
-    contact_depth: np.ndarray  # (M,) m
-
-
-class Observer:
-    """Receives what a run measures; every method is optional."""
-
-    def on_phase(self, s: int, phase: str, info: dict) -> None: ...
-
-    def on_frame(self, s: int, timeline: str, t: float, snap: Snapshot) -> None: ...
-
-    def on_samples(self, s: int, timeline: str, samples: dict[str, np.ndarray]) -> None: ...
-
-    def on_cycles(self, s: int, n: np.ndarray, values: dict[str, np.ndarray]) -> None: ...
-
-    def on_openings(self, s: int, t: np.ndarray, pos: np.ndarray, pairs: np.ndarray,
-                    ) -> None: ...
-
-    def on_progress(self, done: float, total: float, info: dict) -> None: ...
+__all__ = ["Simulation", "SceneState", "layout_for", "schedule_for", "engine_for",
+           "outline_top"]
 
 
 def outline_top(verts: np.ndarray, x_max: float) -> float:
@@ -85,37 +55,6 @@ def outline_top(verts: np.ndarray, x_max: float) -> float:
         y = a[:, 1] + (x_max - a[:, 0]) / (b[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
         top = max(top, float(y.max()))
     return top
-
-
-class SampleLog(Observer):
-    """Keeps every scene's samples on one timeline (``"time"``: loading; ``None``: none)
-    and its cycle values in memory."""
-
-    def __init__(self, n_scenes: int = 1, timeline: str | None = "time"):
-        self.timeline = timeline
-        self.rows: list[list[dict[str, np.ndarray]]] = [[] for _ in range(n_scenes)]
-        self.cycle_rows: list[list[dict[str, np.ndarray]]] = [[] for _ in range(n_scenes)]
-
-    def on_samples(self, s: int, timeline: str, samples: dict[str, np.ndarray]) -> None:
-        if timeline == self.timeline:
-            self.rows[s].append(samples)
-
-    def on_cycles(self, s: int, n: np.ndarray, values: dict[str, np.ndarray]) -> None:
-        self.cycle_rows[s].append({"n": n, **values})
-
-    def channels(self, s: int = 0) -> dict[str, np.ndarray]:
-        """Scene ``s``'s samples so far, one array per channel."""
-        return self._joined(self.rows[s], f"scene {s} has no samples on '{self.timeline}' yet")
-
-    def cycles(self, s: int = 0) -> dict[str, np.ndarray]:
-        """Scene ``s``'s cycle values so far (``"n"``: the cycle numbers), one array each."""
-        return self._joined(self.cycle_rows[s], f"scene {s} has no cycles yet")
-
-    @staticmethod
-    def _joined(rows: list[dict[str, np.ndarray]], empty: str) -> dict[str, np.ndarray]:
-        if not rows:
-            raise ValueError(empty)
-        return {k: np.concatenate([np.atleast_1d(r[k]) for r in rows]) for k in rows[0]}
 
 
 @dataclass
@@ -234,7 +173,7 @@ class Simulation:
                                                        g["inertia"], g["radius"])
             rng = np.random.default_rng([sc.seed, 1])
             q[s, :, :2] = lattice_positions(sc, g["radius"], rng)
-            self._write_params(s, dt=sc.solver.dt, load_on=0, sleeper_on=0)
+            self.write_params(s, dt=sc.solver.dt, load_on=0, sleeper_on=0)
         e.grain_body.from_numpy(body)
         e.grain_mass.from_numpy(mass)
         e.grain_inertia.from_numpy(inertia)
@@ -265,13 +204,13 @@ class Simulation:
         a0 = np.zeros((S, N, 3))
         a0[..., 1] = -G
         e.grain_a.from_numpy(a0)
-        self._push_params()
+        self.push_params()
         e.prepare()
         e.reset_accumulators()
         for st in self.states:
             st.phase = "generated"
 
-    def _write_params(self, s: int, *, dt: float | None = None, load_on: int | None = None,
+    def write_params(self, s: int, *, dt: float | None = None, load_on: int | None = None,
                       sleeper_on: int | None = None) -> None:
         """Scene s's row of run-time parameters from its scene; the phase flags (``dt``,
         the load, the sleeper) change only where given (the set-up damping is the set-up
@@ -309,7 +248,7 @@ class Simulation:
     def layout_radius(self) -> float:
         return max(float(st.grains["radius"].max()) for st in self.states)
 
-    def _push_params(self) -> None:
+    def push_params(self) -> None:
         self.engine.param.from_numpy(self.params)
 
     # -- scripting: explicit states, gravity, loads (tests, hard cases) --------------------
@@ -354,7 +293,7 @@ class Simulation:
     def set_gravity(self, s: int, gx: float, gy: float) -> None:
         """Gravity vector of scene s, m/s2 (an incline is a tilted gravity)."""
         self.params[s, Engine.P_GX], self.params[s, Engine.P_GY] = gx, gy
-        self._push_params()
+        self.push_params()
 
     def set_sleeper(self, s: int, y: float, v: float = 0.0, load: str = "static") -> None:
         """Put the sleeper's bottom at ``y`` (m) moving at ``v`` (m/s); ``load`` is 'static'
@@ -369,17 +308,17 @@ class Simulation:
             arr = fld.to_numpy()
             arr[s] = 0.0
             fld.from_numpy(arr)
-        self._write_params(s, sleeper_on=1, load_on=1 if load == "cyclic" else 0)
+        self.write_params(s, sleeper_on=1, load_on=1 if load == "cyclic" else 0)
         if load == "none":
             self.params[s, Engine.P_F0] = 0.0
-        self._push_params()
+        self.push_params()
 
     def step(self, n_steps: int, dt: float | None = None) -> list[dict]:
         """Advance every scene by ``n_steps`` steps (of ``dt``, default solver.dt) as one
         sample; returns each scene's sample channels at the end."""
         for s, st in enumerate(self.states):
             self.params[s, Engine.P_DT] = dt or st.scene.solver.dt
-        self._push_params()
+        self.push_params()
         steps = np.full(len(self.states), n_steps, dtype=np.int64)
         buf = self._advance(1, steps)
         return [{k: float(v[0]) for k, v in self._channels(buf, s).items()}
@@ -398,36 +337,16 @@ class Simulation:
     def save_checkpoint(self, path, extra: dict | None = None,
                         arrays: dict[str, np.ndarray] | None = None) -> None:
         """Write the whole state (engine fields, host bookkeeping, parameters) to ``path``
-        (.npz), atomically: a temporary file renamed over the target.
-
-        ``extra`` (JSON-able) and ``arrays`` are stored beside it for the caller and come
-        back from :func:`read_checkpoint`. A failed write leaves the previous checkpoint.
-        """
-        import json
-        import os
-
-        state, _, host = self.state()
-        meta = {"host": host, "compile_key": repr(self.layout),
-                "scenes": [st.scene.name for st in self.states], "extra": extra or {}}
-        tmp = f"{path}.tmp"
-        try:
-            with open(tmp, "wb") as fh:
-                np.savez_compressed(fh, params=self.params, meta=np.array(json.dumps(meta)),
-                                    **{f"field_{k}": v for k, v in state.items()},
-                                    **{f"extra_{k}": np.asarray(v)
-                                       for k, v in (arrays or {}).items()})
-            os.replace(tmp, path)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            raise
+        (:func:`tigrain.protocol.checkpoint.save_state`; ``extra`` and ``arrays`` come back
+        from :func:`~tigrain.protocol.checkpoint.read_extra`)."""
+        fields, params, host = self.state()
+        save_state(path, fields, params, host, repr(self.layout),
+                   [st.scene.name for st in self.states], extra, arrays)
 
     def state(self) -> tuple[dict[str, np.ndarray], np.ndarray, list[dict]]:
         """The whole state: engine fields, parameters (a copy) and each scene's host
         bookkeeping (:attr:`HOST_FIELDS`, JSON-able); :meth:`restore_state` takes it back."""
-        host = [{k: _jsonable(getattr(st, k)) for k in self.HOST_FIELDS} for st in self.states]
+        host = [{k: jsonable(getattr(st, k)) for k in self.HOST_FIELDS} for st in self.states]
         return self.engine.state_arrays(), self.params.copy(), host
 
     def restore_state(self, fields: dict[str, np.ndarray], params: np.ndarray,
@@ -440,7 +359,7 @@ class Simulation:
                                   f"{self.layout!r})") from None
         self.params = np.array(params)
         self.restore_host(host)
-        self._push_params()
+        self.push_params()
 
     def load_checkpoint(self, path) -> None:
         """Restore a state written by :meth:`save_checkpoint` for the same batch layout."""
@@ -476,8 +395,8 @@ class Simulation:
         kept = self.engine.restore_arrays(arrays, partial=True)
         self.restore_host(meta["host"])
         for s in range(len(self.states)):
-            self._write_params(s, sleeper_on=int(sleeper_on[s] > 0 and self.layout.sleeper))
-        self._push_params()
+            self.write_params(s, sleeper_on=int(sleeper_on[s] > 0 and self.layout.sleeper))
+        self.push_params()
         return kept
 
     # -- stepping ------------------------------------------------------------------------
@@ -516,13 +435,13 @@ class Simulation:
             st.phase = phase
             pr = st.scene.protocol
             steps[s] = max(1, round(pr.sample_interval / st.scene.solver.dt))
-            self._write_params(s, dt=st.scene.solver.dt)
-        self._push_params()
+            self.write_params(s, dt=st.scene.solver.dt)
+        self.push_params()
         try:
             self._settle_until_calm(phase, max_time_of, with_sleeper, steps)
         finally:  # the damping belongs to the set-up phases alone
             self.params[:, Engine.P_DAMP] = 0.0
-            self._push_params()
+            self.push_params()
         # events of the set-up phases are not openings of the loaded bed
         e.event_count.fill(0)
 
@@ -547,7 +466,7 @@ class Simulation:
                         and elapsed[s] >= pr.damping_after):
                     damped_from[s] = float(elapsed[s])
                     self.params[s, Engine.P_DAMP] = pr.settle_damping
-                    self._push_params()
+                    self.push_params()
                     self.observer.on_phase(s, phase + " damped", {
                         "time": damped_from[s], "settle_damping": pr.settle_damping})
             active = np.where(done, 0, steps)
@@ -623,7 +542,7 @@ class Simulation:
         for s, st in enumerate(self.states):
             top = outline_top(q[s, :, None, :2] + rot[s], self.params[s, Engine.P_SLEEPER_XR])
             sq[s] = (0.0, max(top, 0.0) + st.scene.sleeper.drop_height, 0.0)
-            self._write_params(s, sleeper_on=1)
+            self.write_params(s, sleeper_on=1)
         e.sleeper_q.from_numpy(sq)
         z = np.zeros_like(sq)
         for fld in (e.sleeper_v, e.sleeper_d3, e.sleeper_d4, e.sleeper_d5):
@@ -631,7 +550,7 @@ class Simulation:
         a = z.copy()
         a[:, 1] = -G
         e.sleeper_a.from_numpy(a)
-        self._push_params()
+        self.push_params()
 
     def static_load(self) -> None:
         """Phase 3b: the sleeper carries F0 until equilibrium."""
@@ -688,11 +607,11 @@ class Simulation:
             steps[s] = st.steps_per_sample
             st.y0 = float(e.sleeper_q.to_numpy()[s, 1])
             st.phase = "loading"
-            self._write_params(s, dt=st.dt_load, load_on=1)
+            self.write_params(s, dt=st.dt_load, load_on=1)
             self.observer.on_phase(s, "loading", {"dt": st.dt_load, "y0": st.y0,
                                                   "steps_per_sample": st.steps_per_sample})
         if not resuming:
-            self._push_params()
+            self.push_params()
             t = np.zeros(S)
             e.time.from_numpy(t)
             e.energy_acc.fill(0.0)
@@ -824,42 +743,3 @@ class Simulation:
         }
 
 
-def read_state(path, n_scenes: int | None = None
-               ) -> tuple[dict, dict[str, np.ndarray], np.ndarray]:
-    """``(meta, engine fields, parameters)`` of a file written by
-    :meth:`Simulation.save_checkpoint`; with ``n_scenes``, it must hold that many scenes."""
-    import json
-
-    with np.load(path, allow_pickle=False) as data:
-        meta = json.loads(str(data["meta"]))
-        fields = {k[6:]: data[k] for k in data.files if k.startswith("field_")}
-        params = data["params"].copy()
-    if params.shape[1] < N_PARAMS:  # written before the later parameters: they are off
-        params = np.pad(params, ((0, 0), (0, N_PARAMS - params.shape[1])))  # (a sine load)
-        if "param" in fields:  # the engine's copy of the same rows
-            fields["param"] = params.astype(fields["param"].dtype)
-    if n_scenes is not None and len(meta["host"]) != n_scenes:
-        raise SimulationError(f"checkpoint {path} holds {len(meta['host'])} scenes, "
-                              f"this run has {n_scenes}")
-    return meta, fields, params
-
-
-def read_checkpoint(path) -> tuple[dict, dict[str, np.ndarray]]:
-    """``(extra, arrays)`` stored with :meth:`Simulation.save_checkpoint`, without a
-    Simulation (no Taichi); ``extra`` also gets the host bookkeeping under ``"host"``."""
-    import json
-
-    with np.load(path, allow_pickle=False) as data:
-        meta = json.loads(str(data["meta"]))
-        arrays = {k[6:]: data[k] for k in data.files if k.startswith("extra_")}
-    extra = dict(meta.get("extra", {}))
-    extra["host"] = meta["host"]
-    return extra, arrays
-
-
-def _jsonable(v):
-    if isinstance(v, dict):
-        return {k: _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (np.floating, np.integer)):
-        return v.item()
-    return v

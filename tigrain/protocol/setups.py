@@ -30,10 +30,11 @@ from typing import Any
 
 import numpy as np
 
-from . import __version__
-from .locks import locked
-from .scene import Scene, scene_to_flat
-from .simulation import Observer, Simulation
+from .. import __version__
+from ..locks import locked
+from ..scene import Scene, scene_to_flat
+from .observers import Fanout, Observer
+from .simulation import Simulation
 
 #: Keys that no phase before the load cycles reads: runs differing in them share a set-up.
 SETUP_FREE_KEYS = ("name", "load.dF", "load.frequency", "load.form", "load.cycles")
@@ -50,7 +51,7 @@ def code_fingerprint() -> str:
         import taichi
 
         h = hashlib.sha1(f"{__version__} {taichi.__version__} {np.__version__}".encode())
-        from . import __file__ as package_init
+        from .. import __file__ as package_init
 
         root = Path(package_init).resolve().parent
         for path in sorted(root.rglob("*.py")):
@@ -110,8 +111,6 @@ def shared_setup(sim: Simulation, folder: str | os.PathLike[str],
     set-up's series, frames and messages, then a ``set-up shared`` message naming the run
     that made it) and takes this scene's own parameters for what follows.
     """
-    from .run import Fanout
-
     if len(sim.states) != 1:
         raise ValueError("a shared set-up is for a simulation of one scene")
     t0 = wallclock.perf_counter()
@@ -175,7 +174,7 @@ def _read(path: Path) -> dict | None:
 
 def _restore(sim: Simulation, doc: dict) -> None:
     sim.restore_state(doc["fields"], doc["params"], doc["host"], "a stored set-up")
-    sim._write_params(0)  # this scene's own load (the set-up-free keys), phase flags kept
-    sim._push_params()
+    sim.write_params(0)  # this scene's own load (the set-up-free keys), phase flags kept
+    sim.push_params()
     for name, args in doc["tape"]:
         getattr(sim.observer, name)(*args)
