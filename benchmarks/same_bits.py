@@ -9,8 +9,9 @@ CHECKPOINT is a settled bed of ``assets/scenes/partial.toml`` (``tigrain bench``
 in ``$TIGRAIN_CACHE``, default ``~/.cache/tigrain/settled-partial-*.npz``). Two runs are
 stored: the bed under a 30 Hz, 1 kN load for 20,000 steps of 1e-6 s with openings (the
 full contact law), 60 grains deposited by the Gear scheme with energy bookkeeping for
-20,000 steps, and the tests' 60-grain bed (``tests/conftest.py``'s ``BED``: no sleeper, no
-openings, velocity Verlet at the default step) deposited for 40,000 steps. A layout
+20,000 steps, the tests' 60-grain bed (``tests/conftest.py``'s ``BED``: no sleeper, no
+openings, velocity Verlet at the default step) deposited for 40,000 steps, and a batch of
+two such beds (other seeds) advanced together for 20,000 steps. A layout
 compiles to its own machine code, and under Taichi's fast math (which lets LLVM reassociate
 sums) a change can keep one layout's bits and not another's: the sleeper-less bed is here
 because it once differed where the other two did not. With ``TIGRAIN_TI_FAST_MATH=0`` on
@@ -40,7 +41,10 @@ def record(out: str, checkpoint: str) -> None:
     from conftest import bed_scene
     from tigrain.engine import Engine
     from tigrain.scene import load_scene
-    from tigrain.protocol.simulation import Simulation
+    try:
+        from tigrain.protocol.simulation import Simulation
+    except ImportError:  # a checkout from before the protocol package
+        from tigrain.simulation import Simulation
 
     res = {}
     sim = Simulation(load_scene("assets/scenes/partial.toml"))
@@ -64,6 +68,10 @@ def record(out: str, checkpoint: str) -> None:
     for _ in range(8):
         bed.step(5000)
     res["bed_q"] = bed.engine.grain_q.to_numpy()
+    batch = Simulation([bed_scene("seed=6"), bed_scene("seed=7")])  # two scenes, one launch
+    for _ in range(4):
+        batch.step(5000)
+    res["batch_q"] = batch.engine.grain_q.to_numpy()
     np.savez(out, **res)
     print(f"wrote {out} (tigrain from {Path(tigrain.__file__).parent}): {', '.join(res)}")
 

@@ -5,7 +5,7 @@ in a bed has several contacts and vibrates faster, so the bed's own limit is low
 study runs ``quick.toml`` (40 grains, deposited, loaded, 3 cycles, energy bookkeeping on)
 at fractions of the critical step, for the calibrated contacts (``c_n = c_t = 1000``) and
 for contacts as stiff as the grain material (``c_n = c_t = 1``), and reports the largest
-balance error as a fraction of the energy put through (``tigrain.energy``), the largest
+balance error as a fraction of the energy put through (``tigrain.engine.energy``), the largest
 overlap, and the wall time. ``solver.dt_safety`` (the fraction the scene loader allows)
 is chosen from it: docs/model.md, "Time step".
 
@@ -26,7 +26,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from tigrain.energy import balance_error, energy_through  # noqa: E402
+from tigrain.engine.energy import balance_error, energy_through  # noqa: E402
 from tigrain.errors import SimulationError  # noqa: E402
 from tigrain.scene import critical_time_step, load_scene  # noqa: E402
 from tigrain.protocol.observers import SampleLog

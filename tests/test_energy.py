@@ -1,6 +1,6 @@
 """Energy bookkeeping: each channel against a closed form, and the balance on a loaded bed.
 
-The balance (``tigrain.energy``) is ``d(E_kin + E_pot + E_el) = d(W_load + W_g,sleeper -
+The balance (``tigrain.engine.energy``) is ``d(E_kin + E_pot + E_el) = d(W_load + W_g,sleeper -
 D_visc - D_fric)``. Measured with the default Verlet scheme (``python -m pytest -s
 tests/test_energy.py`` prints them):
 
@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from conftest import TWO_GRAINS, rectangle
-from tigrain.energy import balance_error
+from tigrain.engine.energy import balance_error
 from tigrain.scene import G, load_scene
 from tigrain.physics.shapes import centred, ellipse_hexagon
 from tigrain.protocol.observers import SampleLog

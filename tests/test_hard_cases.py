@@ -5,7 +5,7 @@ bookkeeping on; the run-time variants share one compiled engine and run as one b
 What is checked per case: the run finishes (a NaN, a grain leaving the container or an
 overlap beyond ``solver.max_overlap`` would raise), the largest overlap stays under 1 % of
 r_min (8 % where a 100 kg sleeper lands, 2 % for the dropped one), and the balance
-error of ``tigrain.energy`` stays under a stated fraction of the energy the load and
+error of ``tigrain.engine.energy`` stays under a stated fraction of the energy the load and
 gravity put through the system (the range of their work plus what was dissipated). Measured (``python -m pytest -s
 tests/test_hard_cases.py``): balance errors 0.001-0.04 % of that energy over the batch and
 for the stiffest contacts, 0.25 % for the sleeper dropped 10 mm (the fastest impact of the
@@ -18,7 +18,7 @@ was 6.7 %: the residual is the contact law's, not the integrator's.)
 import numpy as np
 import pytest
 
-from tigrain.energy import balance_error, energy_through
+from tigrain.engine.energy import balance_error, energy_through
 from tigrain.errors import SceneError
 from tigrain.scene import G, critical_time_step, load_scene
 from tigrain.protocol.observers import SampleLog

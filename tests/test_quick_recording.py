@@ -95,7 +95,7 @@ def test_energy_balance_is_recorded_and_small(run):
     loading = t > 0
     assert np.abs(err[loading]).max() < 0.02 * np.ptp(work[loading])
     # the recorded error is the balance of the recorded channels, from the first loading sample
-    from tigrain.energy import CHANNELS, balance_error
+    from tigrain.engine.energy import CHANNELS, balance_error
 
     paths = {"kinetic": "/energy/kinetic"} | {k: v[0] for k, v in ENERGY_SERIES.items()}
     ch = {k: run.series(paths[k])[1][loading] for k in CHANNELS}

@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, runtime
-from .energy import CHANNELS as BALANCE_CHANNELS
-from .energy import balance_error
+from .engine.energy import CHANNELS as BALANCE_CHANNELS
+from .engine.energy import balance_error
 from .errors import RecordingError, TigrainError
 from .io.fields import MapGrid, default_cell
 from .io.provenance import process_entry, provenance, with_history

@@ -15,7 +15,7 @@ import os
 
 import numpy as np
 
-from ..engine import N_PARAMS
+from ..engine.layout import N_PARAMS
 from ..errors import SimulationError
 
 __all__ = ["STORE_FORMAT", "save_state", "read_state", "read_extra", "jsonable"]
@@ -81,8 +81,11 @@ def read_extra(path) -> tuple[dict, dict[str, np.ndarray]]:
 
 
 def jsonable(v):
+    """``v`` with numpy scalars made Python numbers, in nested dicts, lists and tuples."""
     if isinstance(v, dict):
         return {k: jsonable(x) for k, x in v.items()}
-    if isinstance(v, (np.floating, np.integer)):
+    if isinstance(v, (list, tuple)):
+        return [jsonable(x) for x in v]
+    if isinstance(v, (np.floating, np.integer, np.bool_)):
         return v.item()
     return v

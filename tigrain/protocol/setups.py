@@ -10,7 +10,9 @@ time went to setting up that bed again, 8 % with the set-ups shared (``docs/resu
 :func:`shared_setup` makes the set-up once a key and folder: the first run computes it and
 stores the engine's state, the host bookkeeping and every observation the set-up made (its
 samples, frames and phase messages, replayed into the run's recorder); a run with the same
-key restores it instead of computing it. The state comes back to the bit, so the run's
+key restores it instead of computing it. A set-up is kept in the one store of states
+(:mod:`tigrain.protocol.checkpoint`: ``setup-<key>.npz``), its observations beside the
+state as named arrays. The state comes back to the bit, so the run's
 load cycles and its recording's set-up are those of a run that made its own set-up
 (``tests/test_setups.py``). The key holds a fingerprint of this package's source, so a
 set-up stored by other code is never taken. Runs of one key on one machine wait for the
@@ -19,10 +21,10 @@ one that makes it (a file lock) rather than make it twice.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
-import pickle
 import sys
 import time as wallclock
 from pathlib import Path
@@ -33,14 +35,15 @@ import numpy as np
 from .. import __version__
 from ..locks import locked
 from ..scene import Scene, scene_to_flat
-from .observers import Fanout, Observer
+from .checkpoint import jsonable, read_extra, read_state
+from .observers import Fanout, Observer, Snapshot
 from .simulation import Simulation
 
 #: Keys that no phase before the load cycles reads: runs differing in them share a set-up.
 SETUP_FREE_KEYS = ("name", "load.dF", "load.frequency", "load.form", "load.cycles")
 
-#: Format of a stored set-up (the pickle's layout).
-SETUP_FORMAT = 1
+#: Format of a stored set-up (what its ``extra`` holds beside the state).
+SETUP_FORMAT = 2
 
 _fingerprint: dict[str, str] = {}
 
@@ -74,7 +77,7 @@ def setup_key(scene: Scene) -> str:
 
 
 def setup_path(folder: str | os.PathLike[str], scene: Scene) -> Path:
-    return Path(folder) / f"setup-{setup_key(scene)}.pkl"
+    return Path(folder) / f"setup-{setup_key(scene)}.npz"
 
 
 class _Tape(Observer):
@@ -141,16 +144,70 @@ def shared_setup(sim: Simulation, folder: str | os.PathLike[str],
         return "made"
 
 
+_SNAPSHOT_ARRAYS = tuple(f.name for f in dataclasses.fields(Snapshot)
+                         if f.name not in ("time", "sleeper_y"))
+
+
+def _encode_tape(calls: list[tuple[str, tuple]]) -> tuple[list[dict], dict[str, np.ndarray]]:
+    """The observations as JSON-able entries and named arrays: a frame's snapshot as its
+    arrays, the samples of every ``on_samples`` call as one array a channel (the calls'
+    lengths beside them)."""
+    entries: list[dict] = []
+    arrays: dict[str, np.ndarray] = {}
+    samples: dict[str, list[np.ndarray]] = {}
+    lengths: list[int] = []
+    for k, (name, args) in enumerate(calls):
+        if name == "on_phase":
+            s, phase, info = args
+            entries.append({"call": name, "s": s, "phase": phase, "info": jsonable(info)})
+        elif name == "on_frame":
+            s, timeline, t, snap = args
+            entries.append({"call": name, "s": s, "timeline": timeline, "t": float(t),
+                            "time": float(snap.time), "sleeper_y": snap.sleeper_y, "k": k})
+            arrays.update({f"frame{k}_{f}": getattr(snap, f) for f in _SNAPSHOT_ARRAYS})
+        else:
+            s, timeline, values = args
+            if samples and set(values) != set(samples):
+                raise ValueError("set-up samples with different channels")
+            for c, v in values.items():
+                samples.setdefault(c, []).append(np.atleast_1d(v))
+            lengths.append(len(next(iter(values.values()))))
+            entries.append({"call": name, "s": s, "timeline": timeline})
+    for c, parts in samples.items():
+        arrays[f"samples_{c}"] = np.concatenate(parts)
+    arrays["samples_lengths"] = np.array(lengths, dtype=np.int64)
+    return entries, arrays
+
+
+def _decode_tape(entries: list[dict], arrays: dict[str, np.ndarray]) -> list[tuple[str, tuple]]:
+    channels = [k[len("samples_"):] for k in arrays if k.startswith("samples_")
+                and k != "samples_lengths"]
+    ends = np.cumsum(arrays["samples_lengths"])
+    calls, n = [], 0
+    for e in entries:
+        if e["call"] == "on_phase":
+            calls.append((e["call"], (e["s"], e["phase"], e["info"])))
+        elif e["call"] == "on_frame":
+            snap = Snapshot(time=e["time"], sleeper_y=e["sleeper_y"],
+                            **{f: arrays[f"frame{e['k']}_{f}"] for f in _SNAPSHOT_ARRAYS})
+            calls.append((e["call"], (e["s"], e["timeline"], e["t"], snap)))
+        else:
+            lo = 0 if n == 0 else int(ends[n - 1])
+            values = {c: arrays[f"samples_{c}"][lo:int(ends[n])].copy() for c in channels}
+            calls.append((e["call"], (e["s"], e["timeline"], values)))
+            n += 1
+    return calls
+
+
 def _write(path: Path, sim: Simulation, tape: _Tape) -> None:
-    fields, params, host = sim.state()
-    doc = {"format": SETUP_FORMAT, "code": code_fingerprint(),
-           "keys": setup_keys(sim.scenes[0]),
-           "made_by": sim.scenes[0].name, "wall_time_s": float(sim.wall_time["setup"]),
-           "fields": fields, "params": params, "host": host, "tape": tape.calls}
-    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
+    entries, arrays = _encode_tape(tape.calls)
+    extra = {"setup": {"format": SETUP_FORMAT, "code": code_fingerprint(),
+                       "keys": setup_keys(sim.scenes[0]), "made_by": sim.scenes[0].name,
+                       "wall_time_s": float(sim.wall_time["setup"])},
+             "tape": entries}
+    tmp = path.with_name(path.name + f".{os.getpid()}.npz")
     try:
-        with open(tmp, "wb") as fh:
-            pickle.dump(doc, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        sim.save_checkpoint(tmp, extra=extra, arrays=arrays)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
@@ -162,14 +219,15 @@ def _read(path: Path) -> dict | None:
     if not path.is_file():
         return None
     try:
-        with open(path, "rb") as fh:
-            doc = pickle.load(fh)
-    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError):
+        extra, arrays = read_extra(path)
+        meta, fields, params = read_state(path, 1)
+    except Exception:  # noqa: BLE001 - a cache: whatever cannot be read is made again
         return None
-    if not isinstance(doc, dict) or doc.get("format") != SETUP_FORMAT \
-            or doc.get("code") != code_fingerprint():
+    info = extra.get("setup", {})
+    if info.get("format") != SETUP_FORMAT or info.get("code") != code_fingerprint():
         return None
-    return doc
+    return {**info, "fields": fields, "params": params, "host": meta["host"],
+            "tape": _decode_tape(extra["tape"], arrays)}
 
 
 def _restore(sim: Simulation, doc: dict) -> None:

@@ -28,7 +28,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import runtime
-from ..engine import (AC, CH, FAILURES, LOAD_FORMS, Engine, Layout, N_PARAMS, cell_grid)
+from ..engine import AC, CH, FAILURES, LOAD_FORMS, N_PARAMS, Layout, cell_grid
+from ..engine.engine import Engine
 from ..errors import SceneError, SimulationError
 from ..physics.packing import grain_set, lattice_positions
 from ..scene import G, Scene, compile_key
