@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import importlib
 
-__all__ = ["io", "cycles", "settlement", "rls", "causality", "summary", "table", "figures", "notebook"]
+__all__ = ["io", "cycles", "settlement", "transition", "rls", "causality", "summary", "table",
+           "fields", "figures", "notebook"]
 
 
 def __getattr__(name: str):

@@ -42,6 +42,10 @@ Choices (see ``docs/analysis.md``):
   rows have no lags), minus the first ``burn_in`` of those.
 * Variances are mean squares of the residuals (divided by ``nobs``, no degrees-of-freedom
   correction), as in the Gaussian likelihood-ratio statistic.
+
+:func:`model_estimates` gives both models' one-step estimates of ``h`` and ``z`` (those of
+a :class:`GrangerResult`, or a least-squares fit), what the paper's figure ``causality``
+shows.
 """
 
 from __future__ import annotations
@@ -55,7 +59,7 @@ from scipy import stats
 from . import _validate as v
 from .rls import rls
 
-__all__ = ["GrangerResult", "granger", "min_length", "design_matrices"]
+__all__ = ["GrangerResult", "granger", "min_length", "design_matrices", "model_estimates"]
 
 READINGS = ("joint", "directional")
 METHODS = ("ols", "rls")
@@ -404,3 +408,57 @@ def granger(
         residuals_restricted=res_r,
         residuals_unrestricted=res_u,
     )
+
+
+# ---------------------------------------------------------------------------------------
+# The models' fitted estimates (figure ``causality``)
+# ---------------------------------------------------------------------------------------
+
+
+def _lstsq_fitted(X: np.ndarray, y: np.ndarray) -> np.ndarray:
+    scale = np.sqrt(np.sum(X**2, axis=0))
+    scale[scale == 0] = 1.0
+    coef, *_ = np.linalg.lstsq(X / scale, y, rcond=None)
+    return (X / scale) @ coef
+
+
+def model_estimates(h, z, lags: int, result: GrangerResult | None = None,
+                    first_cycle: int = 1) -> dict[str, np.ndarray]:
+    """One-step estimates of ``h`` and ``z`` by the unrestricted and restricted models.
+
+    With a :class:`GrangerResult` (of these ``h``, ``z``), the estimates are its own: data
+    minus the residuals it compared (so OLS fits, or RLS a-priori / a-posteriori estimates,
+    whatever the test used). Without one, both models are fitted by least squares on
+    :func:`design_matrices` (trends ``1, ln i, i`` in every equation).
+    The figure ``causality`` (:func:`analysis.figures.plot_model_estimates`) draws them.
+
+    Returns a dict of arrays over the compared cycles: ``cycles``; ``h_in``, ``z_in`` (the
+    data); ``h_1``, ``z_1`` (unrestricted model, ``autoreg_1``); ``h_2``, ``z_2``
+    (restricted model, ``autoreg_2``).
+    """
+    h = np.asarray(h, dtype=np.float64)
+    z = np.asarray(z, dtype=np.float64)
+    if result is not None:
+        cycles = np.asarray(result.cycles)
+        # The compared rows start at index lags + burn_in of the series.
+        rows = cycles - cycles[0] + result.lags + result.burn_in
+        y = np.column_stack((h[rows], z[rows]))
+        fitted_u = getattr(result, "fitted_unrestricted", None)
+        fitted_r = getattr(result, "fitted_restricted", None)
+        if fitted_u is None:
+            fitted_u = y - result.residuals_unrestricted
+        if fitted_r is None:
+            fitted_r = y - result.residuals_restricted
+    else:
+        X = design_matrices(h, z, lags, first_cycle=first_cycle)
+        cycles = X["cycles"]
+        y = np.column_stack((h[lags:], z[lags:]))
+        fitted_u = _lstsq_fitted(X["unrestricted"], y)
+        fitted_r = np.column_stack((_lstsq_fitted(X["restricted_h"], y[:, 0]),
+                                    _lstsq_fitted(X["restricted_z"], y[:, 1])))
+    return {
+        "cycles": np.asarray(cycles),
+        "h_in": y[:, 0], "z_in": y[:, 1],
+        "h_1": np.asarray(fitted_u)[:, 0], "z_1": np.asarray(fitted_u)[:, 1],
+        "h_2": np.asarray(fitted_r)[:, 0], "z_2": np.asarray(fitted_r)[:, 1],
+    }

@@ -16,6 +16,13 @@ figures of ``tigrain analyze`` and of the notebooks in ``analysis/notebooks/``.
 | :func:`plot_openings` | ``sample_contact_density`` (a) | where contacts opened |
 | :func:`plot_residual_displacement` | ``BC`` (b) | residual vertical displacement of each grain |
 
+This module only draws. What the figures show is computed elsewhere, and those names are
+re-exported here for older callers: :func:`transition_fits`, :func:`group_label` and
+:data:`CONFINEMENT_LABELS` from :mod:`analysis.transition`; :func:`grain_maps`,
+:func:`field_maps` and :func:`residual_displacement` from :mod:`analysis.fields`;
+:func:`model_estimates` from :mod:`analysis.causality`; :func:`cycle_series` and
+:func:`paired_cycles` from :mod:`analysis.summary`.
+
 Units on the plots: settlement and ``B`` in mm, accelerations in g, positions in mm.
 Runs are anything with the reader's interface (``analysis.io.load_run(path)``); missing
 entities give empty panels with a note instead of an exception where that makes sense.
@@ -23,7 +30,6 @@ entities give empty panels with a note instead of an exception where that makes 
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -33,45 +39,43 @@ from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from .causality import GrangerResult, design_matrices
-from tigrain.io.fields import MapGrid, default_cell
+from .causality import GrangerResult
+from .causality import model_estimates  # re-exported: defined in analysis.causality
+from .fields import _recorded_field, _static_values, openings_map
+from .fields import field_maps, grain_maps, residual_displacement  # re-exported: defined in analysis.fields
 from .io import Field
-from .settlement import LawFit, StepFit, TransitionFit, fit_log_law, fit_step, fit_transition
-from .summary import cycle_series
+from .settlement import LawFit, fit_log_law
+from .summary import cycle_series, paired_cycles  # re-exported: defined in analysis.summary
+from .transition import StepFit, TransitionFit, _groups, _usable
+from .transition import CONFINEMENT_LABELS, group_label, transition_fits  # re-exported: defined in analysis.transition
 
 __all__ = [
-    "CONFINEMENT_LABELS",
     "run_label",
-    "cycle_series",
-    "paired_cycles",
     "plot_settlement",
     "plot_permanent_contacts",
     "plot_response",
-    "model_estimates",
     "plot_model_estimates",
-    "group_label",
-    "transition_fits",
     "plot_B_acceleration",
-    "grain_maps",
-    "residual_displacement",
-    "field_maps",
     "plot_field_maps",
     "plot_openings",
     "plot_residual_displacement",
     "save",
+    # re-exported: defined in analysis.transition
+    "CONFINEMENT_LABELS",
+    "group_label",
+    "transition_fits",
+    # re-exported: defined in analysis.fields
+    "grain_maps",
+    "field_maps",
+    "residual_displacement",
+    # re-exported: defined in analysis.causality
+    "model_estimates",
+    # re-exported: defined in analysis.summary
+    "cycle_series",
+    "paired_cycles",
 ]
 
 MM = 1e3  # m -> mm
-
-#: ``sleeper.width_fraction`` -> name of the confinement in the paper.
-CONFINEMENT_LABELS: dict[float, str] = {0.5: "partially confined", 1.0: "fully confined"}
-
-#: Field names looked up in ``run.fields()`` before a map is computed from the grain frames.
-FIELD_NAMES: dict[str, tuple[str, ...]] = {
-    "coordination": ("coordination", "coordination_number"),
-    "solid_fraction": ("solid_fraction", "density", "packing_fraction"),
-    "residual_displacement": ("residual_displacement", "residual_dy", "displacement_y"),
-}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -119,14 +123,6 @@ def _time_series(run, path: str) -> tuple[np.ndarray, np.ndarray]:
     except KeyError:
         return np.zeros(0), np.zeros(0)
     return np.asarray(t, dtype=np.float64), np.asarray(x, dtype=np.float64)
-
-
-def paired_cycles(run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(n, h, z)``: settlement (m) and permanent contacts on the cycles both hold."""
-    n_h, h = cycle_series(run, "/cycles/settlement")
-    n_z, z = cycle_series(run, "/cycles/permanent_contacts")
-    common, ih, iz = np.intersect1d(n_h, n_z, return_indices=True)
-    return common, h[ih], z[iz]
 
 
 def _as_runs(runs) -> list:
@@ -261,55 +257,6 @@ def plot_response(runs, max_cycles: float = 25, labels: Sequence[str] | None = N
 # ---------------------------------------------------------------------------------------------
 
 
-def _lstsq_fitted(X: np.ndarray, y: np.ndarray) -> np.ndarray:
-    scale = np.sqrt(np.sum(X**2, axis=0))
-    scale[scale == 0] = 1.0
-    coef, *_ = np.linalg.lstsq(X / scale, y, rcond=None)
-    return (X / scale) @ coef
-
-
-def model_estimates(h, z, lags: int, result: GrangerResult | None = None,
-                    first_cycle: int = 1) -> dict[str, np.ndarray]:
-    """One-step estimates of ``h`` and ``z`` by the unrestricted and restricted models.
-
-    With a :class:`~analysis.causality.GrangerResult` (of these ``h``, ``z``), the estimates
-    are its own: data minus the residuals it compared (so OLS fits, or RLS a-priori /
-    a-posteriori estimates, whatever the test used). Without one, both models are fitted by
-    least squares on :func:`analysis.causality.design_matrices` (trends ``1, ln i, i`` in
-    every equation).
-
-    Returns a dict of arrays over the compared cycles: ``cycles``; ``h_in``, ``z_in`` (the
-    data); ``h_1``, ``z_1`` (unrestricted model, ``autoreg_1``); ``h_2``, ``z_2``
-    (restricted model, ``autoreg_2``).
-    """
-    h = np.asarray(h, dtype=np.float64)
-    z = np.asarray(z, dtype=np.float64)
-    if result is not None:
-        cycles = np.asarray(result.cycles)
-        # The compared rows start at index lags + burn_in of the series.
-        rows = cycles - cycles[0] + result.lags + result.burn_in
-        y = np.column_stack((h[rows], z[rows]))
-        fitted_u = getattr(result, "fitted_unrestricted", None)
-        fitted_r = getattr(result, "fitted_restricted", None)
-        if fitted_u is None:
-            fitted_u = y - result.residuals_unrestricted
-        if fitted_r is None:
-            fitted_r = y - result.residuals_restricted
-    else:
-        X = design_matrices(h, z, lags, first_cycle=first_cycle)
-        cycles = X["cycles"]
-        y = np.column_stack((h[lags:], z[lags:]))
-        fitted_u = _lstsq_fitted(X["unrestricted"], y)
-        fitted_r = np.column_stack((_lstsq_fitted(X["restricted_h"], y[:, 0]),
-                                    _lstsq_fitted(X["restricted_z"], y[:, 1])))
-    return {
-        "cycles": np.asarray(cycles),
-        "h_in": y[:, 0], "z_in": y[:, 1],
-        "h_1": np.asarray(fitted_u)[:, 0], "z_1": np.asarray(fitted_u)[:, 1],
-        "h_2": np.asarray(fitted_r)[:, 0], "z_2": np.asarray(fitted_r)[:, 1],
-    }
-
-
 def plot_model_estimates(h, z, lags: int, result: GrangerResult | None = None,
                          first_cycle: int = 1, title: str | None = None) -> Figure:
     """Paper figure ``causality``: data ("in") and the estimates of models 1 and 2.
@@ -357,72 +304,12 @@ def plot_model_estimates(h, z, lags: int, result: GrangerResult | None = None,
 # ---------------------------------------------------------------------------------------------
 
 
-def group_label(value) -> str:
-    if value is None:
-        return "confinement unknown"
-    for k, name in CONFINEMENT_LABELS.items():
-        if abs(float(value) - k) < 1e-9:
-            return f"{name} (width fraction {float(value):g})"
-    return f"width fraction {float(value):g}"
-
-
-def _groups(summaries: Sequence[Mapping[str, Any]], group_key: str | None) -> dict[Any, list]:
-    out: dict[Any, list] = {}
-    for s in summaries:
-        key = s.get(group_key) if group_key else None
-        key = None if key is None else round(float(key), 9)
-        out.setdefault(key, []).append(s)
-    return dict(sorted(out.items(), key=lambda kv: (kv[0] is None, kv[0] or 0.0)))
-
-
-def _usable(summaries, acc_key: str) -> list[Mapping[str, Any]]:
-    return [s for s in summaries
-            if s.get("B") is not None and s.get(acc_key) is not None
-            and np.isfinite(s["B"]) and np.isfinite(s[acc_key])]
-
-
 #: Axis labels of the summary's accelerations (:func:`analysis.summary.summarize_run`).
 ACC_LABELS = {
     "acc_harmonic_g": "sleeper acceleration amplitude at the load frequency (median over cycles), g",
     "acc_median_g": "peak sleeper acceleration (median over cycles of the peak |a|), g",
     "acc_max_g": "peak sleeper acceleration (maximum over cycles), g",
 }
-
-
-def transition_fits(summaries: Sequence[Mapping[str, Any]], acc_key: str = "acc_harmonic_g",
-                    group_key: str | None = "width_fraction", min_runs: int = 4,
-                    weighted: bool = False, model: str = "hinge",
-                    ) -> dict[Any, TransitionFit | StepFit | str]:
-    """Fit of ``B`` against acceleration for each confinement group: ``model="hinge"``
-    (:func:`analysis.settlement.fit_transition`) or ``"step"``
-    (:func:`analysis.settlement.fit_step`).
-
-    Returns ``{group value: fit}``, or the reason (a string) for a group where the fit
-    cannot run (fewer than ``min_runs`` runs, or too few distinct accelerations).
-    ``weighted=True`` weighs runs by ``1 / se_B_hac^2`` (relative weights); the default
-    weighs them equally, as the scatter between runs is usually larger than each run's own
-    error.
-    """
-    fitter = {"hinge": fit_transition, "step": fit_step}.get(model)
-    if fitter is None:
-        raise ValueError(f"model must be 'hinge' or 'step', got {model!r}")
-    out: dict[Any, TransitionFit | StepFit | str] = {}
-    for key, group in _groups(_usable(summaries, acc_key), group_key).items():
-        if len(group) < min_runs:
-            out[key] = f"{len(group)} run(s) with a log-law fit, the {model} needs {min_runs}"
-            continue
-        acc = np.array([s[acc_key] for s in group], dtype=float)
-        B = np.array([s["B"] for s in group], dtype=float)
-        kwargs = {}
-        if weighted:
-            se = np.array([s.get("se_B_hac") or np.nan for s in group], dtype=float)
-            if np.all(np.isfinite(se) & (se > 0)):
-                kwargs["se_B"] = se
-        try:
-            out[key] = fitter(acc, B, **kwargs)
-        except ValueError as exc:
-            out[key] = str(exc)
-    return out
 
 
 def plot_B_acceleration(summaries: Sequence[Mapping[str, Any]], acc_key: str = "acc_harmonic_g",
@@ -499,126 +386,6 @@ def plot_B_acceleration(summaries: Sequence[Mapping[str, Any]], acc_key: str = "
 # ---------------------------------------------------------------------------------------------
 
 
-def _polygon_area(v: np.ndarray) -> float:
-    x, y = v[:, 0], v[:, 1]
-    return 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
-
-
-def _loading_frames(t: np.ndarray, max_frames: int | None) -> np.ndarray:
-    idx = np.flatnonzero(t >= 0)
-    if idx.size == 0:
-        idx = np.arange(t.size)
-    if max_frames is not None and idx.size > max_frames:
-        idx = idx[np.unique(np.linspace(0, idx.size - 1, max_frames).round().astype(int))]
-    return idx
-
-
-def _outlines(verts: np.ndarray, nverts: np.ndarray, pos: np.ndarray, ang: np.ndarray) -> list[np.ndarray]:
-    c, s = np.cos(ang)[:, None], np.sin(ang)[:, None]
-    vx, vy = verts[..., 0], verts[..., 1]
-    x = pos[:, 0:1] + c * vx - s * vy
-    y = pos[:, 1:2] + s * vx + c * vy
-    return [np.stack([x[i, : nverts[i]], y[i, : nverts[i]]], axis=-1) for i in range(len(nverts))]
-
-
-def _counts_from_segments(segments: np.ndarray, pos: np.ndarray) -> np.ndarray:
-    """Grain-grain contacts per grain from centroid-to-centroid segments (float32 ends)."""
-    count = np.zeros(len(pos), dtype=np.int64)
-    if len(segments) == 0:
-        return count
-    ends = segments.reshape(-1, 2)
-    d2 = ((ends[:, None, :] - pos[None, :, :]) ** 2).sum(-1)
-    np.add.at(count, np.argmin(d2, axis=1), 1)
-    return count
-
-
-def grain_maps(run, cell: float | None = None, max_frames: int | None = None,
-               samples_per_cell: int = 8) -> dict[str, Field]:
-    """Coordination and solid-fraction maps, averaged over the frames of the loading phase.
-
-    Used when the recording has no ``/fields``. The container ``[0, width] x [0, top]`` (top:
-    highest grain vertex over the frames used) is cut into square cells of side ``cell``
-    (default 1.5 equivalent grain diameters, from the polygon areas), whole cells across
-    the width. In each cell and frame:
-
-    * ``coordination``: mean contacts per grain over the grains whose centroid is in the
-      cell (the per-grain ``contact_count`` of ``/grains/pose``, which counts grain and
-      boundary contacts; else grain-grain contacts from the ``/world/contacts`` segments);
-      NaN where no grain is;
-    * ``solid_fraction``: the fraction of ``samples_per_cell^2`` regularly spaced points of
-      the cell that lie inside a grain.
-
-    Both are then averaged over the frames at ``t >= 0`` (all frames if none),
-    ``max_frames`` of them evenly spaced when given. Returns ``{"coordination": Field,
-    "solid_fraction": Field}`` (:class:`analysis.io.Field`, static, row 0 at the bottom).
-    """
-    t, pos, ang = run.grain_frames()
-    if len(t) == 0:
-        raise ValueError("the recording has no grain frames (/grains/pose)")
-    verts, nverts = run.grain_shapes()
-    width = float(run.geometry()["container_width"])
-    idx = _loading_frames(np.asarray(t), max_frames)
-    areas = np.array([_polygon_area(verts[i, : nverts[i]]) for i in range(len(nverts))])
-    if cell is None:
-        cell = default_cell(areas)
-    outlines_by_frame = [_outlines(verts, nverts, pos[k], ang[k]) for k in idx]
-    top = max(float(o[:, 1].max()) for frame in outlines_by_frame for o in frame)
-    grid = MapGrid(width, top, cell, samples_per_cell)
-
-    counts = None
-    try:
-        tc, cc = run.grain_contact_counts()
-        if len(tc) == len(t):
-            counts = np.asarray(cc)
-    except KeyError:
-        counts = None
-    segments = None
-    if counts is None:
-        try:
-            ts, segments = run.contact_frames()
-            if len(ts) != len(t):
-                segments = None
-        except KeyError:
-            segments = None
-
-    for k, frame in zip(idx, outlines_by_frame):
-        p = pos[k]
-        if counts is not None:
-            ck = counts[k]
-        elif segments is not None:
-            ck = _counts_from_segments(np.asarray(segments[k]), p)
-        else:
-            ck = None
-        grid.add(frame, p, ck)
-    coord, extent = grid.coordination(), grid.extent
-    solid = grid.solid_fraction()
-    return {
-        "coordination": Field("coordination", coord, extent, None, "contacts per grain"),
-        "solid_fraction": Field("solid_fraction", solid, extent, None, "1"),
-    }
-
-
-def _recorded_field(run, kind: str) -> Field | None:
-    try:
-        fields = run.fields()
-    except (KeyError, ValueError):
-        return None
-    for name in FIELD_NAMES[kind]:
-        if name in fields:
-            return fields[name]
-    return None
-
-
-def _static_values(field: Field) -> np.ndarray:
-    """A field's map: itself if static, else the mean over its times ``t >= 0``."""
-    v = np.asarray(field.values, dtype=np.float64)
-    if v.ndim == 3:
-        t = np.asarray(field.t) if field.t is not None else np.zeros(len(v))
-        keep = t >= 0 if np.any(t >= 0) else np.ones(len(v), dtype=bool)
-        v = np.nanmean(v[keep], axis=0)
-    return v
-
-
 def _draw_container(ax, run, frame: int = -1) -> None:
     try:
         g = run.geometry()
@@ -636,27 +403,6 @@ def _draw_container(ax, run, frame: int = -1) -> None:
             return
         ax.add_patch(Rectangle((0, y), g["sleeper_width"] * MM, g["sleeper_height"] * MM,
                                facecolor="0.75", edgecolor="k", lw=1))
-
-
-def field_maps(run, **grain_maps_kw) -> tuple[dict[str, Field], str]:
-    """``({"coordination": Field, "solid_fraction": Field}, source)``: the maps to draw.
-
-    The recording's ``/fields`` when it has them (a field logged at several times is
-    averaged over ``t >= 0``), else :func:`grain_maps` (keyword arguments go there).
-    Every returned field is static (``values`` of shape (ny, nx)); ``source`` says where
-    the maps came from.
-    """
-    maps: dict[str, Field] = {}
-    for kind in ("coordination", "solid_fraction"):
-        rec = _recorded_field(run, kind)
-        if rec is not None:
-            maps[kind] = Field(kind, _static_values(rec), np.asarray(rec.extent), None, rec.unit)
-    if len(maps) == 2:
-        return maps, "recorded fields"
-    computed = grain_maps(run, **grain_maps_kw)
-    for kind in ("coordination", "solid_fraction"):
-        maps.setdefault(kind, computed[kind])
-    return maps, "computed from the grain frames (mean over the loading phase)"
 
 
 def plot_field_maps(run, maps: Mapping[str, Field] | None = None, source: str | None = None,
@@ -693,57 +439,24 @@ def plot_openings(run, cell: float | None = None) -> Figure:
     """Where contacts opened during the loading: openings per cell and per cycle.
 
     The paper (figure ``sample_contact_density`` and section 2.3) finds them concentrated
-    between the sleeper's edge and the wall. Cells as in :func:`grain_maps` (``cell`` in
-    m; default 1.5 equivalent grain diameters).
+    between the sleeper's edge and the wall. The map is :func:`analysis.fields.openings_map`
+    (``cell`` in m; default 1.5 equivalent grain diameters).
     """
-    t, p, _ = run.openings()
+    field, count = openings_map(run, cell=cell)
     fig = _figure(6.5, 5)
     ax = fig.subplots()
-    width = float(run.geometry()["container_width"])
-    if cell is None:
-        verts, nverts = run.grain_shapes()
-        area = np.mean([_polygon_area(verts[i, : nverts[i]]) for i in range(len(nverts))])
-        cell = 1.5 * 2.0 * math.sqrt(area / math.pi)
-    nx = max(1, int(round(width / cell)))
-    cell = width / nx
-    keep = t >= 0
-    p = p[keep]
-    if p.size == 0:
+    if field is None:
         _note(ax, "no contact openings recorded")
     else:
-        f = _frequency(run)
-        cycles = (t[keep].max() * f) if f else None
-        ny = max(1, int(math.ceil(p[:, 1].max() / cell)))
-        H, _, _ = np.histogram2d(p[:, 1], p[:, 0], bins=(ny, nx), range=((0, ny * cell), (0, nx * cell)))
-        unit = "openings per cell"
-        if cycles:
-            H = H / max(cycles, 1e-12)
-            unit += " per cycle"
-        im = ax.imshow(H, origin="lower", extent=(0, nx * cell * MM, 0, ny * cell * MM),
+        x0, x1, y0, y1 = (float(e) * MM for e in field.extent)
+        im = ax.imshow(field.values, origin="lower", extent=(x0, x1, y0, y1),
                        cmap="magma", interpolation="nearest", aspect="equal")
-        fig.colorbar(im, ax=ax, shrink=0.85, label=unit)
+        fig.colorbar(im, ax=ax, shrink=0.85, label=field.unit)
     _draw_container(ax, run)
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
-    ax.set_title(f"contact openings ({int(keep.sum())}): {run_label(run)}", fontsize=9)
+    ax.set_title(f"contact openings ({count}): {run_label(run)}", fontsize=9)
     return fig
-
-
-def residual_displacement(run) -> tuple[list[np.ndarray], np.ndarray, tuple[float, float]]:
-    """Residual vertical displacement of each grain over the loading phase.
-
-    ``(outlines, dy, (t0, t1))``: the grain outlines (m) of the last frame, ``dy = y(last) -
-    y(first)`` per grain in m (up positive), where the first frame is the first at ``t >= 0``
-    (the load start; the first frame of all if none), and the two times.
-    """
-    t, pos, ang = run.grain_frames()
-    if len(t) == 0:
-        raise ValueError("the recording has no grain frames (/grains/pose)")
-    t = np.asarray(t)
-    k0 = int(np.argmax(t >= 0)) if np.any(t >= 0) else 0
-    verts, nverts = run.grain_shapes()
-    outlines = _outlines(verts, nverts, pos[-1], ang[-1])
-    return outlines, pos[-1, :, 1] - pos[k0, :, 1], (float(t[k0]), float(t[-1]))
 
 
 def plot_residual_displacement(run) -> Figure:

@@ -14,6 +14,10 @@ per-cycle entities of the recording contract:
 * ``/cycles/permanent_contacts`` ``z(n)``: the permanent contact loss
   ``100 (z(1) - z(last)) / z(1)`` % and, with ``h``, both Granger readings
   (paper, ``autoreg_1`` .. ``autoreg_3``).
+
+:func:`cycle_series` reads one per-cycle series of a run (empty where the run has none) and
+:func:`paired_cycles` the settlement and permanent contacts on the cycles both hold (the
+series of the Granger tests and of the figure ``causality``).
 """
 
 from __future__ import annotations
@@ -26,7 +30,7 @@ from . import _validate as v
 from .causality import granger
 from .settlement import fit_log_law
 
-__all__ = ["RunLike", "SCENE_KEYS", "cycle_series", "summarize_run", "default_lags"]
+__all__ = ["RunLike", "SCENE_KEYS", "cycle_series", "paired_cycles", "summarize_run", "default_lags"]
 
 #: Summary key -> resolved scene parameter copied into the summary (None when absent).
 SCENE_KEYS: dict[str, str] = {
@@ -59,6 +63,14 @@ def cycle_series(run, path: str) -> tuple[np.ndarray, np.ndarray]:
     except KeyError:
         return np.zeros(0, dtype=np.int64), np.zeros(0)
     return np.asarray(n), np.asarray(x, dtype=np.float64)
+
+
+def paired_cycles(run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(n, h, z)``: settlement (m) and permanent contacts on the cycles both hold."""
+    n_h, h = cycle_series(run, "/cycles/settlement")
+    n_z, z = cycle_series(run, "/cycles/permanent_contacts")
+    common, ih, iz = np.intersect1d(n_h, n_z, return_indices=True)
+    return common, h[ih], z[iz]
 
 
 def default_lags(n_cycles: int) -> int:

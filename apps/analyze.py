@@ -122,9 +122,8 @@ def summarize(run, lags: int | None, n_min: float, alpha: float) -> tuple[dict[s
     Extras: ``name``; ``se_A``, ``se_A_hac``, ``hac_lags``,
     ``fit_first_cycle``, ``fit_last_cycle`` of the log-law fit (None without a fit).
     """
-    from analysis.figures import cycle_series
     from analysis.settlement import fit_log_law
-    from analysis.summary import summarize_run
+    from analysis.summary import cycle_series, summarize_run
 
     s = summarize_run(run, lags=lags, n_min=n_min, alpha=alpha)
     s = {"name": run.scene.get("name") or run.path.stem, **s}
@@ -232,8 +231,7 @@ def _stems(paths: list[Path]) -> list[str]:
 
 
 def _format_transition(key, fit, acc_label: str) -> str:
-    from analysis.figures import group_label
-    from analysis.settlement import StepFit, TransitionFit
+    from analysis.transition import StepFit, TransitionFit, group_label
 
     if isinstance(fit, StepFit):
         lo, hi = fit.threshold_interval
@@ -256,7 +254,7 @@ def _format_transition(key, fit, acc_label: str) -> str:
 def _transition_rows(hinge: dict, steps: dict, acc_key: str) -> list[dict[str, Any]]:
     """One row a confinement group and model (B in m, accelerations in g); a group whose
     fit could not run keeps its row with the reason."""
-    from analysis.settlement import StepFit, TransitionFit
+    from analysis.transition import StepFit, TransitionFit
 
     rows = []
     for model, fits in (("hinge", hinge), ("step", steps)):
@@ -317,7 +315,7 @@ def main(args: argparse.Namespace) -> int:
 
     acc_key = ACC_KEYS[args.acc]
     if len(runs) >= 4:
-        from analysis.figures import transition_fits
+        from analysis.transition import transition_fits
 
         hinge = transition_fits(summaries, acc_key=acc_key)
         steps = transition_fits(summaries, acc_key=acc_key, model="step")

@@ -1,5 +1,5 @@
-"""Speed against error of a scene's variants, from one deposited bed (shared by
-``benchmarks/speed_error.py`` and ``tigrain bench --case speed-error``).
+"""Speed against error of a scene's variants, from one deposited bed (``tigrain bench
+--case speed-error``).
 
 Every variant continues the same bed (deposited and statically loaded once at the
 scene's defaults, cached like ``tigrain bench``) for the same load cycles in its own
@@ -67,7 +67,7 @@ def run_variant(scene_path, base, overrides, cycles, bed) -> dict:
 
 def settled_bed(scene_path: str, base: list[str]):
     """The cached deposited, statically loaded bed of the scene (path)."""
-    from apps.bench import settled_batch
+    from tigrain.protocol.beds import settled_batch
     from tigrain.scene import load_scene
 
     _, bed = settled_batch([load_scene(scene_path, base)])

@@ -7,8 +7,8 @@ above g, (b) mean overlaps at peak load stay well under 1 % of the grain size an
 deposited bed of a scene (cached, see ``tigrain bench``) under every load of a grid, all
 loads as batched scenes of one engine, a few cycles each.
 
-    python benchmarks/calibration.py                      # the defaults (partial.toml)
-    python benchmarks/calibration.py --set sleeper.mass=20 --json out.json
+    python -m benchmarks.calibration                      # the defaults (partial.toml)
+    python -m benchmarks.calibration --set sleeper.mass=20 --json out.json
 
 Per load it prints the median over cycles of the peak |a| (g), the load-frequency
 harmonic amplitude of a (g), the largest mean overlap and the largest overlap over the
@@ -27,12 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from tigrain.protocol.beds import settled_batch
+from tigrain.scene import G, load_scene
+from tigrain.protocol.observers import Observer
 
-from apps.bench import settled_batch  # noqa: E402
-from tigrain.scene import G, load_scene  # noqa: E402
-from tigrain.protocol.observers import Observer  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 class Measure(Observer):

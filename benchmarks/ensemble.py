@@ -2,17 +2,17 @@
 chaotic run.
 
 One run of a granular bed is chaotic: two time steps (or two round-offs) give settlement
-curves that part by the run-to-run spread (``benchmarks/speed_error.py``), so one run
+curves that part by the run-to-run spread, so one run
 cannot say whether a time step is converged. This study runs the same scene for several
 seeds at each time step, all scenes as one batch (the time step and the seed are run-time
 values), and compares the ensembles: the mean settlement curve per cycle and its standard
 error, and the log-law ``B`` of each run, its mean and standard error.
 
-    python benchmarks/ensemble.py [--scene assets/scenes/quick.toml] [--seeds 8]
+    python -m benchmarks.ensemble [--scene assets/scenes/quick.toml] [--seeds 8]
         [--cycles 20] [--first-seed 1] [--dt 2e-6 5e-7 | --variant KEY=V[,KEY=V] ...]
         [--skip-seeds K ...] [--same-beds [loaded|deposited]] [--json runs/ensemble.json]
         [--plot FIG.png]
-    python benchmarks/ensemble.py --combine A.json B.json ... [--json ALL.json] [--plot FIG.png]
+    python -m benchmarks.ensemble --combine A.json B.json ... [--json ALL.json] [--plot FIG.png]
 
 The first ``--dt`` is the one under test, the last the reference. ``--variant`` (repeated)
 names the variants by their overrides instead, e.g. ``--variant solver.dt=2e-6 --variant
@@ -52,13 +52,12 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from analysis.settlement import fit_log_law  # noqa: E402
-from tigrain.scene import load_scene  # noqa: E402
+from analysis.settlement import fit_log_law
+from tigrain.scene import load_scene
 from tigrain.protocol.observers import SampleLog
-from tigrain.protocol.simulation import Simulation  # noqa: E402
+from tigrain.protocol.simulation import Simulation
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def ensemble_stats(h: np.ndarray) -> dict:

@@ -2,7 +2,10 @@
 quotes: settlement after the last cycle, permanent contact loss and accelerations.
 
     tigrain sweep assets/sweeps/acc.toml -o runs/acc
-    python benchmarks/figure_acc.py runs/acc -o docs/figures/acc.png
+    python -m benchmarks.figure_acc runs/acc -o docs/figures/acc.png
+
+Its numbers: docs/results.md, 'Figure `Acc`: settlement and contacts over 25 cycles at
+20, 30 and 40 Hz, dF = 1.5 kN' (the figure and its table).
 """
 
 from __future__ import annotations
@@ -13,11 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from analysis import figures  # noqa: E402
-from analysis.io import load_run  # noqa: E402
+from analysis import figures
+from analysis.io import load_run
 
 
 def main(argv=None) -> int:

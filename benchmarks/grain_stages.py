@@ -1,6 +1,6 @@
 """Time each launch of the grain-parallel schedule's step, on the scale case's tiled bed.
 
-    python benchmarks/grain_stages.py --grains 11200 [--repeats 50]
+    python -m benchmarks.grain_stages --grains 11200 [--repeats 50]
 
 The 175-grain bed deposited under gravity (``tigrain bench --case scale`` caches it) is
 tiled ``N / 175`` times side by side, as in the bench's scale case, on the grain
@@ -8,6 +8,9 @@ schedule; after 100 steps every stage kernel is launched ``--repeats`` times on 
 and its mean time printed in microseconds, then a whole step of each schedule for
 comparison (run with ``TIGRAIN_THREADS=1`` for one core). The neighbour stages do no
 work unless a rebuild is due, so they show a launch's cost.
+
+Its numbers: docs/performance.md, 'Two schedules' (the contact launch against a whole
+scene-serial step).
 """
 
 import argparse
@@ -22,7 +25,7 @@ STAGES = ("stage_predict", "stage_clear_cells", "stage_bin", "stage_list", "stag
 def main() -> None:
     import taichi as ti
 
-    from apps.bench import settled_batch, settled_cache_path, tiled_bed
+    from tigrain.protocol.beds import settled_batch, settled_cache_path, tiled_bed
     from tigrain.scene import load_scene
     from tigrain.protocol.simulation import Simulation
 

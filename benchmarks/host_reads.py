@@ -1,18 +1,20 @@
 """What a host read of the engine's fields costs: ``Field.to_numpy`` against
 ``Engine.read`` (one serial copy), for one scene of a batch of S.
 
-    python benchmarks/host_reads.py [--scenes 1 16] [--repeats 200]
+    python -m benchmarks.host_reads [--scenes 1 16] [--repeats 200]
 
 A recorded run reads a frame's snapshot (eleven fields) ten times a cycle and the sample
 buffer every frame; with a batch, ``to_numpy()[s]`` copies every scene to keep one. Prints
 microseconds a read (the median of ``--repeats``), and checks the two give equal arrays.
+
+Its numbers: docs/performance.md, 'Host reads and Taichi's advanced optimisations' (the
+table) and 'Choices in force'.
 """
 
 import argparse
 import statistics
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -36,8 +38,7 @@ def main() -> int:
     p.add_argument("--scenes", type=int, nargs="+", default=[1, 16])
     p.add_argument("--repeats", type=int, default=200)
     a = p.parse_args()
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from apps.bench import settled_simulation
+    from tigrain.protocol.beds import settled_simulation
 
     print(f"{'scenes':>6} {'field':>14} {'to_numpy()[s] us':>17} {'read(name, s) us':>17}")
     for n in a.scenes:

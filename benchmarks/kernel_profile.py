@@ -1,6 +1,6 @@
 """Where the step kernel spends its time, by address: perf samples of Taichi's JIT code.
 
-    python benchmarks/kernel_profile.py [--seconds 8] [--top 15] [--out DIR]
+    python -m benchmarks.kernel_profile [--seconds 8] [--top 15] [--out DIR]
 
 Taichi's CPU kernels are JIT code without symbols, so ``perf report`` shows bare
 addresses. This script starts a process that advances the settled bed of
@@ -10,6 +10,8 @@ with ``perf record`` while it steps, dumps the sampled code from the live proces
 instruction with its sample count). It prints the share of samples in JIT code and the
 hottest 64-byte blocks (offsets from the start of the dump). Needs perf (with
 ``perf_event_paranoid`` <= 2), gdb and objdump.
+
+Its numbers: docs/performance.md, 'Where a step's time goes' ("The profile is flat").
 """
 
 import argparse
@@ -23,11 +25,11 @@ import tempfile
 import time
 from pathlib import Path
 
+ROOT = Path(__file__).resolve().parents[1]  # the stepping process runs this checkout's code
 
 def child(ready: str) -> None:
     """Step the settled bed until killed; touch ``ready`` once warm."""
-    sys.path.insert(0, os.getcwd())
-    from apps.bench import settled_simulation
+    from tigrain.protocol.beds import settled_simulation
 
     _, sim = settled_simulation("assets/scenes/partial.toml", [], 1)
     sim.step(2000, dt=1e-6)
@@ -50,7 +52,8 @@ def main() -> int:
     a.out.mkdir(parents=True, exist_ok=True)
     ready = Path(tempfile.mkdtemp()) / "ready"
     env = dict(os.environ, TIGRAIN_THREADS="1")
-    proc = subprocess.Popen([sys.executable, __file__, "--child", str(ready)], env=env,
+    proc = subprocess.Popen([sys.executable, "-m", "benchmarks.kernel_profile", "--child",
+                             str(ready)], cwd=ROOT, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         while not ready.exists():

@@ -1,6 +1,6 @@
 """LAMMPS's polygon style on the bench's settled bed, timed beside tigrain in the same hour.
 
-    python benchmarks/lammps_reference.py --lmp PATH/TO/lmp [--rounds 6] [--steps 20000]
+    python -m benchmarks.lammps_reference --lmp PATH/TO/lmp [--rounds 6] [--steps 20000]
         [--lammps-steps N] [--lmp-env NAME=VALUE ...] [--out DIR] [--together]
 
 The 3.4 M grain-steps/s target of ``settled-175`` is "about 3x what LAMMPS's polygon style
@@ -29,14 +29,14 @@ LAMMPS with its BODY package, e.g. in a virtual environment of its own (the PyPI
 a generic x86-64 build; it needs MPICH's ``libmpi.so.12``)::
 
     python3 -m venv ../lmp && ../lmp/bin/pip install lammps mpich
-    python benchmarks/lammps_reference.py --lmp ../lmp/bin/lmp \
+    python -m benchmarks.lammps_reference --lmp ../lmp/bin/lmp \
         --lmp-env LD_LIBRARY_PATH="$(realpath ../lmp/lib)"
 
 Each round runs LAMMPS (``--lmp``, with ``--lmp-env`` added to its environment, e.g.
 ``LD_LIBRARY_PATH`` for its MPI library) for ``--lammps-steps`` steps (default a quarter
 of ``--steps``: about as long as tigrain's part) after a 2,000-step warm-up, taking its
 own "Loop time" line, then tigrain's ``settled-175`` (a segment timed as the bench's,
-``apps.bench.timed_segment``) for
+``tigrain.bench.timed_segment``) for
 ``--steps`` steps in this process, and prints both rates and their ratio; the order
 alternates each round. Prints the median of the ratios. The machine's speed can change
 within a round: short rounds and many of them.
@@ -65,6 +65,7 @@ from pathlib import Path
 
 import numpy as np
 
+ROOT = Path(__file__).resolve().parents[1]  # the worker runs this checkout's code
 ROUNDING = 5e-6  # LAMMPS's rounding radius of the polygons, m (above the deepest overlap)
 
 
@@ -171,8 +172,8 @@ def run_lammps(lmp: str, script: Path, env: dict) -> tuple[float, str]:
 def tigrain_worker(segment: int) -> None:
     """``--together``'s tigrain side: the settled bed stepped in timed segments until a
     line arrives on stdin; one line a segment, ``SEG start end steps`` (monotonic clock)."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from apps.bench import settled_simulation, timed_segment
+    from tigrain.protocol.beds import settled_simulation
+    from tigrain.bench import timed_segment
 
     _, sim = settled_simulation("assets/scenes/partial.toml", [], 1)
     sim.step(2000, dt=1e-6)  # warm-up
@@ -189,9 +190,9 @@ def together_round(lmp: str, script: Path, env: dict, lammps_core: int, tigrain_
     steps/s over its segments inside LAMMPS's timed window, the window's length, LAMMPS's
     loop time, and LAMMPS's output."""
     worker = subprocess.Popen(
-        ["taskset", "-c", str(tigrain_core), sys.executable, str(Path(__file__).resolve()),
+        ["taskset", "-c", str(tigrain_core), sys.executable, "-m", "benchmarks.lammps_reference",
          "--tigrain-worker", "--segment", str(segment)],
-        env=dict(os.environ, TIGRAIN_THREADS="1", OMP_NUM_THREADS="1"),
+        cwd=ROOT, env=dict(os.environ, TIGRAIN_THREADS="1", OMP_NUM_THREADS="1"),
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     for line in worker.stdout:  # Taichi's banner first
         if line.strip() == "READY":
@@ -254,8 +255,8 @@ def main() -> int:
         return 0
     if not args.lmp:
         ap.error("the LAMMPS executable is needed: --lmp PATH")
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from apps.bench import settled_simulation, timed_segment
+    from tigrain.protocol.beds import settled_simulation
+    from tigrain.bench import timed_segment
 
     env = dict(os.environ, OMP_NUM_THREADS="1")
     for item in args.lmp_env:

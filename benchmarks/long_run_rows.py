@@ -1,6 +1,6 @@
 """The rows of `docs/results.md`'s 1000-cycle Table 1 tables, read from the recordings.
 
-    python benchmarks/long_run_rows.py RUN.rrd [RUN.rrd ...]
+    python -m benchmarks.long_run_rows RUN.rrd [RUN.rrd ...]
 
 For each recording: the sweep's readings (``analysis.readings.readings``: the log law over
 all cycles, both Granger tests at ``l = N / 100``, the contact loss), the log law's ``B``
@@ -8,6 +8,9 @@ over cycles 1-100 and 100-N (``analysis.settlement.fit_log_law``), the median an
 peak acceleration over the cycles, the cycle settlement at N = 10, 100 and the last cycle,
 and the permanent contacts at N = 1, 100 and the last; printed as one Markdown row each,
 with the paper's chi2 (``analysis.table.PAPER_TABLE_1``). Taichi-free.
+
+Its numbers: docs/results.md, 'Table 1's 20 Hz row at the paper's 1000 cycles' and
+'Table 1 at 1000 cycles: the nine runs'.
 """
 
 import sys

@@ -1,29 +1,28 @@
 """Cost of one polygon-polygon overlap, and of inlining it at more than one call site.
 
-    python benchmarks/overlap.py [--pairs 400] [--repeats 500]
+    python -m benchmarks.overlap [--pairs 400] [--repeats 500]
 
 Pairs of random six-vertex grains (r = 5 mm) touching along a random direction: two in
 three overlap by 1 um, one in three are 0.1 mm apart (neighbours that do not touch). One
 serial loop over the pairs, repeated; ``sites`` is how many copies of the inlined overlap
 the loop body holds (1: one call; 2: the same call on alternating branches, as an engine
 with a grain and a sleeper call site would have). Prints ns a pair, median of 5 timings
-(min beside it). Imports ``tigrain`` from the checkout it lies in (so that two checkouts
-can be compared with one installed environment).
+(min beside it). Run from a checkout's root it imports that checkout's ``tigrain`` (so that
+two checkouts can be compared with one installed environment).
+
+Its numbers: docs/performance.md, 'Two checkouts side by side' (the machine's gauge) and
+'Measured and not kept' (the clip's branch as selects).
 """
 
 import argparse
 import statistics
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import taichi as ti
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's tigrain
-
-from tigrain import runtime  # noqa: E402
-from tigrain.physics.geometry import overlap_polygon_polygon  # noqa: E402
+from tigrain import runtime
+from tigrain.physics.geometry import overlap_polygon_polygon
 
 
 REACH2 = 2 * 5e-3 ** 2  # the two grains' squared circumradii (r = 5 mm): the screen's scale

@@ -1,6 +1,6 @@
 """How many neighbour pairs of the settled bed reach each stage of the contact loop.
 
-    python benchmarks/pair_stages.py [--steps 2000]
+    python -m benchmarks.pair_stages [--steps 2000]
 
 Advances the bench's settled bed of ``assets/scenes/partial.toml`` (``settled-175``) by
 ``--steps`` steps of 1e-6 s, then counts, in numpy over the engine's neighbour lists: the
@@ -8,10 +8,12 @@ listed pairs, those whose circumcircles overlap, those that the projection on th
 centroids does not separate, and those whose outlines overlap (separating-axis gap <= 0);
 prints the gaps of the pairs that pass every test but do not touch, and how many pairs the
 stored pair gaps skip now (``Engine.pair_gap``).
+
+Its numbers: docs/performance.md, 'Where a step's time goes' ("Most pairs need no
+geometry").
 """
 
 import argparse
-import os
 import sys
 
 import numpy as np
@@ -32,8 +34,7 @@ def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--steps", type=int, default=2000)
     a = p.parse_args()
-    sys.path.insert(0, os.getcwd())
-    from apps.bench import settled_simulation
+    from tigrain.protocol.beds import settled_simulation
 
     _, sim = settled_simulation("assets/scenes/partial.toml", [], 1)
     sim.step(a.steps, dt=1e-6)

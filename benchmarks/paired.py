@@ -1,6 +1,6 @@
 """Two checkouts timed side by side, each pinned to its own core, cores swapped each round.
 
-    python benchmarks/paired.py OLD_CHECKOUT NEW_CHECKOUT [--rounds 4] [--steps 100000]
+    python -m benchmarks.paired OLD_CHECKOUT NEW_CHECKOUT [--rounds 4] [--steps 100000]
         [--set key=value ...] [--old-env NAME=VALUE ...] [--new-env NAME=VALUE ...]
 
 With ``--recorded CYCLES`` each side instead makes a whole recorded run of the scene
@@ -19,6 +19,12 @@ cores each round removes a core's own bias. Each side advances the settled bed o
 checkout's own code when its cache key differs) for ``--steps`` steps of 1e-6 s after a
 warm-up, and reports steps per second. Prints one line a round and the median of the
 ratios NEW / OLD. Needs two cores and ``taskset``.
+
+Each side is a child process started in its checkout's root (``python -c``, which puts
+the working directory first on the import path; ``PYTHONPATH`` is left out), so it
+imports that checkout's ``tigrain``; the timing loop is this file's on both sides (run
+with ``runpy``), so an old checkout needs no copy of this script. A checkout from before
+``tigrain.protocol.beds`` takes the settled bed from ``apps.bench``.
 """
 
 import argparse
@@ -30,10 +36,16 @@ import time
 from pathlib import Path
 
 
+#: a side's process: this file run as ``__main__`` in the checkout's root (first on the path)
+CHILD = "import runpy, sys; runpy.run_path(sys.argv.pop(1), run_name='__main__')"
+
+
 def child(steps: int, overrides: list[str]) -> None:
-    """Time the settled bed in this process (the checkout on sys.path)."""
-    sys.path.insert(0, os.getcwd())
-    from apps.bench import settled_simulation
+    """Time the settled bed in this process (the checkout in the working directory)."""
+    try:
+        from tigrain.protocol.beds import settled_simulation
+    except ImportError:  # a checkout from before tigrain.protocol.beds
+        from apps.bench import settled_simulation
 
     _, sim = settled_simulation("assets/scenes/partial.toml", overrides, 1)
     sim.step(2000, dt=1e-6)
@@ -50,7 +62,6 @@ def child_recorded(cycles: int, overrides: list[str]) -> None:
     import math
     import tempfile
 
-    sys.path.insert(0, os.getcwd())
     from tigrain.run import run_scene
     from tigrain.scene import load_scene
 
@@ -64,10 +75,12 @@ def child_recorded(cycles: int, overrides: list[str]) -> None:
 
 def run_side(checkout: Path, core: int, steps: int, overrides: list[str],
              extra_env: list[str] = (), recorded: int = 0):
-    cmd = ["taskset", "-c", str(core), sys.executable, str(Path(__file__).resolve()),
-           "--child", "--steps", str(steps), "--recorded", str(recorded)] + [
-               f"--set={o}" for o in overrides]
-    env = dict(os.environ, PYTHONPATH=str(checkout), TIGRAIN_THREADS="1")
+    cmd = ["taskset", "-c", str(core), sys.executable, "-c", CHILD,
+           str(Path(__file__).resolve()), "--child", "--steps", str(steps),
+           "--recorded", str(recorded)] + [f"--set={o}" for o in overrides]
+    env = dict(os.environ, TIGRAIN_THREADS="1")
+    for name in ("PYTHONPATH", "PYTHONSAFEPATH"):  # the checkout (working directory) first
+        env.pop(name, None)
     env.update(item.split("=", 1) for item in extra_env)
     return subprocess.Popen(cmd, cwd=checkout, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.DEVNULL, text=True)

@@ -1,28 +1,32 @@
 """Does a change keep the scene-serial schedule's results to the bit? Run this script with
 the checkout before and after the change, from the same settled checkpoint, and compare.
 
-    python benchmarks/same_bits.py before.npz CHECKPOINT     # in the old checkout
-    python benchmarks/same_bits.py after.npz CHECKPOINT      # in the new one
-    python benchmarks/same_bits.py --compare before.npz after.npz
+    python -m benchmarks.same_bits before.npz CHECKPOINT     # in the old checkout's root
+    python -m benchmarks.same_bits after.npz CHECKPOINT      # in the new one's
+    python -m benchmarks.same_bits --compare before.npz after.npz
 
-CHECKPOINT is a settled bed of ``assets/scenes/partial.toml`` (``tigrain bench`` caches one
-in ``$TIGRAIN_CACHE``, default ``~/.cache/tigrain/settled-partial-*.npz``). Two runs are
-stored: the bed under a 30 Hz, 1 kN load for 20,000 steps of 1e-6 s with openings (the
+CHECKPOINT is a settled bed of ``assets/scenes/partial.toml`` (``tigrain bench`` caches
+one in ``$TIGRAIN_CACHE``, default ``~/.cache/tigrain/settled-partial-*.npz``). Four runs
+are stored: the bed under a 30 Hz, 1 kN load for 20,000 steps of 1e-6 s with openings (the
 full contact law), 60 grains deposited by the Gear scheme with energy bookkeeping for
-20,000 steps, the tests' 60-grain bed (``tests/conftest.py``'s ``BED``: no sleeper, no
-openings, velocity Verlet at the default step) deposited for 40,000 steps, and a batch of
-two such beds (other seeds) advanced together for 20,000 steps. A layout
-compiles to its own machine code, and under Taichi's fast math (which lets LLVM reassociate
-sums) a change can keep one layout's bits and not another's: the sleeper-less bed is here
-because it once differed where the other two did not. With ``TIGRAIN_TI_FAST_MATH=0`` on
-both sides the check tells whether a change is exact (the same arithmetic); without it,
-whether the default build keeps its bits (``docs/performance.md``, "Same bits, and fast
-math"). ``--compare`` prints, for each array, whether the two files hold the same bits,
-and exits 1 if any differs.
+20,000 steps, the tests' 60-grain bed (``tests/conftest.py``'s ``BED``, copied here as
+``BED``: no sleeper, no openings, velocity Verlet at the default step) deposited for
+40,000 steps, and a batch of two such beds (other seeds) advanced together for 20,000
+steps. A layout compiles to its own machine code, and under Taichi's fast math (which lets
+LLVM reassociate sums) a change can keep one layout's bits and not another's: the
+sleeper-less bed is here because it once differed where the other two did not. With
+``TIGRAIN_TI_FAST_MATH=0`` on both sides the check tells whether a change is exact (the
+same arithmetic); without it, whether the default build keeps its bits
+(``docs/performance.md``, "Same bits, and fast math"). ``--compare`` prints, for each
+array, whether the two files hold the same bits, and exits 1 if any differs.
 
-The script imports ``tigrain`` from the checkout it lies in, not from wherever the
-environment has it installed (an editable install points at one checkout: run from
-another, the script would compare that one with itself).
+Run it as ``python -m benchmarks.same_bits`` from the root of the checkout under test:
+``-m`` puts the working directory first on the import path, so the script imports that
+checkout's ``tigrain``, not the one the environment has installed (an editable install
+points at one checkout: from another, the script would compare that one with itself); the
+line it prints names the ``tigrain`` it used. In an old checkout copy this file into its
+``benchmarks/`` (no ``__init__.py`` is needed there) and leave ``PYTHONPATH`` unset. It
+imports nothing from ``tests/`` and tries the new module paths before the old ones.
 """
 
 import argparse
@@ -31,14 +35,20 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))  # this checkout's tigrain
-sys.path.insert(0, str(ROOT / "tests"))  # its tests' scenes (conftest.bed_scene)
+#: the tests' 60-grain bed: ``tests/conftest.py``'s ``BED`` (compile-time keys), copied
+BED = ("grains.count=60", "sleeper.enabled=false", "record.openings=false")
+
+
+def bed_scene(*overrides: str):
+    """``tests/conftest.py``'s ``bed_scene``: the 60-grain bed of default 5 mm grains
+    without sleeper, run-time values from ``overrides``."""
+    from tigrain.scene import load_scene
+
+    return load_scene(None, [*BED, *overrides])
 
 
 def record(out: str, checkpoint: str) -> None:
     import tigrain
-    from conftest import bed_scene
     from tigrain.engine import Engine
     from tigrain.scene import load_scene
     try:

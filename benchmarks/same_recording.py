@@ -1,6 +1,6 @@
 """Do two recordings of the same scene hold the same physics, to the bit?
 
-    python benchmarks/same_recording.py A.rrd B.rrd [--frames]
+    python -m benchmarks.same_recording A.rrd B.rrd [--frames]
 
 Two runs of one scene never give byte-identical files (recording ids, wall times), but
 a change that keeps the engine's arithmetic must give the same values. Compares, exactly,

@@ -1,7 +1,7 @@
 """The static load with and without the set-up phases' local damping, on the same
 deposited beds, and the load cycles that follow.
 
-    python benchmarks/settle_damping.py [--scene assets/scenes/partial.toml]
+    python -m benchmarks.settle_damping [--scene assets/scenes/partial.toml]
         [--seeds 1 35] [--dampings 0 0.7 0.7@0] [--cycles 25] [--set KEY=V ...]
         [--json OUT.json]
 
@@ -17,6 +17,9 @@ Per seed and variant it prints the static load's outcome (simulated time to the
 criterion and when the damping came on, or the speeds it ended with), the sleeper's sink
 under the static load, the final settlement and the log-law ``B`` of the cycles, the
 median peak acceleration and the wall time.
+
+Its numbers: docs/model.md, 'The set-up damping (`protocol.settle_damping`,
+`protocol.damping_after`)'.
 """
 
 from __future__ import annotations
@@ -24,19 +27,16 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from analysis.settlement import fit_log_law  # noqa: E402
-from tigrain.errors import SimulationError  # noqa: E402
-from tigrain.scene import load_scene  # noqa: E402
+from analysis.settlement import fit_log_law
+from tigrain.errors import SimulationError
+from tigrain.scene import load_scene
 from tigrain.protocol.observers import SampleLog
-from tigrain.protocol.simulation import Simulation  # noqa: E402
+from tigrain.protocol.simulation import Simulation
 
 
 def use_damping(sim: Simulation, damping: str) -> None:

@@ -9,7 +9,7 @@ balance error as a fraction of the energy put through (``tigrain.engine.energy``
 overlap, and the wall time. ``solver.dt_safety`` (the fraction the scene loader allows)
 is chosen from it: docs/model.md, "Time step".
 
-    python benchmarks/stability.py [--fractions 0.45 0.3 0.225 0.15] [--stiffness 1000 1]
+    python -m benchmarks.stability [--fractions 0.45 0.3 0.225 0.15] [--stiffness 1000 1]
                                    [--json out.json]
 """
 
@@ -23,15 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from tigrain.engine.energy import balance_error, energy_through  # noqa: E402
-from tigrain.errors import SimulationError  # noqa: E402
-from tigrain.scene import critical_time_step, load_scene  # noqa: E402
+from tigrain.engine.energy import balance_error, energy_through
+from tigrain.errors import SimulationError
+from tigrain.scene import critical_time_step, load_scene
 from tigrain.protocol.observers import SampleLog
-from tigrain.protocol.simulation import Simulation  # noqa: E402
+from tigrain.protocol.simulation import Simulation
 
+ROOT = Path(__file__).resolve().parents[1]
 QUICK = str(ROOT / "assets" / "scenes" / "quick.toml")
 BASE = ("record.energy=true", "contact.friction=on", "load.cycles=3",
         "solver.dt_safety=0.99")  # the study itself goes past the default limit

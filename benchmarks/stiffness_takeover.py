@@ -1,6 +1,6 @@
 """What a statically loaded bed does when other contacts take it over.
 
-    python benchmarks/stiffness_takeover.py [--c-n 1000 250] [--dt 5e-7] [--ms 5]
+    python -m benchmarks.stiffness_takeover [--c-n 1000 250] [--dt 5e-7] [--ms 5]
 
 Continues the bench's cached settled bed of ``assets/scenes/partial.toml`` (deposited and
 statically loaded at ``c_n`` = 1000; ``tigrain bench`` makes it) with each ``--c-n`` (and
@@ -10,6 +10,8 @@ contacts push the grains apart and the sleeper up (the bed's own stiffness, the 
 first ``--c-n``, shows its creep under the static load's loose criterion instead): why
 ``benchmarks/ensemble.py`` shares
 only the deposited bed between stiffness variants (``--same-beds deposited``).
+
+Its numbers: docs/performance.md, 'Stiffer contacts are not a convergence parameter'.
 """
 
 import argparse
@@ -18,12 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from tigrain.protocol.beds import settled_batch
+from tigrain.scene import load_scene
+from tigrain.protocol.simulation import Simulation
 
-from apps.bench import settled_batch  # noqa: E402
-from tigrain.scene import load_scene  # noqa: E402
-from tigrain.protocol.simulation import Simulation  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def main(argv=None) -> int:

@@ -1,11 +1,14 @@
 """How much of a sweep's run time went to anything but the load cycles.
 
-    python benchmarks/sweep_setup_time.py DIR [DIR ...]
+    python -m benchmarks.sweep_setup_time DIR [DIR ...]
 
 Reads each run's log in a sweep's output folder (``DIR/<run id>.log``): the run's wall
 time ("completed after X s") and its loading's elapsed time (the last ``[loading]``
 progress line). The rest is the set-up (generation, deposition, static load, or restoring
 a shared one), compiles and files. Prints one line a folder.
+
+Its numbers: docs/results.md, 'The fully confined map over three beds' (the shared
+set-ups' saving).
 """
 
 import re

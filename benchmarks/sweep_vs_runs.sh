@@ -5,6 +5,8 @@
 # loading speed (the last progress line) and wall time. Two cores, otherwise idle.
 #
 #   bash benchmarks/sweep_vs_runs.sh [OUT]      (default OUT: runs/sweep-vs-runs)
+#
+# Its numbers: docs/performance.md, 'Recorded runs and sweeps'.
 set -euo pipefail
 OUT=${1:-runs/sweep-vs-runs}
 mkdir -p "$OUT/plain"

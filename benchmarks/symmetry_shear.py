@@ -11,14 +11,17 @@ symmetry plane's shear: the mean over 100 snapshots of the sum of ``|F_t|`` of i
 contacts, beside the sum of their ``F_n``; and the paired differences over the beds
 (``ensemble.paired_differences``).
 
-    python benchmarks/symmetry_shear.py [--scene assets/scenes/partial.toml] [--seeds 12]
+    python -m benchmarks.symmetry_shear [--scene assets/scenes/partial.toml] [--seeds 12]
         [--first-seed 1] [--cycles 10] [--set key=value ...] [--json runs/symmetry.json]
-    python benchmarks/symmetry_shear.py --setups false [--seeds 12] [--first-seed 1]
+    python -m benchmarks.symmetry_shear --setups false [--seeds 12] [--first-seed 1]
 
 The two settings are two compiled layouts; the batch of seeds runs in each. ``--setups
 SETTING`` sets up each seed's bed alone (deposition and static load) with that setting
 and says which came to rest and which stopped with the static-load error (the
 self-excited cycle of ``docs/model.md``).
+
+Its numbers: docs/model.md, 'The symmetry plane: `contact.symmetry_dashpot`' (and
+README.md, 'Model choices').
 """
 
 from __future__ import annotations
@@ -31,18 +34,15 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-sys.path.insert(0, str(ROOT / "benchmarks"))
-
-from analysis.settlement import fit_log_law  # noqa: E402
-from ensemble import paired_differences  # noqa: E402
-from tigrain.engine import SYMMETRY, Engine  # noqa: E402
-from tigrain.errors import SimulationError  # noqa: E402
-from tigrain.scene import load_scene  # noqa: E402
+from analysis.settlement import fit_log_law
+from benchmarks.ensemble import paired_differences
+from tigrain.engine import SYMMETRY, Engine
+from tigrain.errors import SimulationError
+from tigrain.scene import load_scene
 from tigrain.protocol.observers import SampleLog
-from tigrain.protocol.simulation import Simulation  # noqa: E402
+from tigrain.protocol.simulation import Simulation
+
+ROOT = Path(__file__).resolve().parents[1]
 
 SETTINGS = (True, False)  # the default first: it sets the beds up
 

@@ -1,6 +1,6 @@
 """Do two threads of one process run two cores' worth of work here? Three probes.
 
-    python benchmarks/threads.py
+    python -m benchmarks.threads
 
 1. A Taichi kernel whose top-level loop has 1 or 2 long iterations (a chain of ``sin``),
    on a 2-thread pool: ideal time ratio 1.0.
@@ -8,7 +8,7 @@
 3. ``hashlib.sha256`` (releases the GIL) on 64 MiB, 4 times, in 1 thread, then the same
    work twice in 2 threads: ideal ratio 1.0.
 
-``docs/performance.md`` ("Threads against processes") quotes the results.
+Its numbers: docs/performance.md, 'Batched scenes on two threads'.
 """
 
 from __future__ import annotations

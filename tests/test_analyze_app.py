@@ -162,7 +162,7 @@ def test_bad_option_values_exit_2(short_run, capsys):
 
 def test_B_acceleration_transition_on_synthetic_summaries(tmp_path):
     from analysis import figures
-    from analysis.settlement import TransitionFit
+    from analysis.transition import TransitionFit, transition_fits
     from apps.analyze import _format_transition
 
     rng = np.random.default_rng(5)
@@ -170,7 +170,7 @@ def test_B_acceleration_transition_on_synthetic_summaries(tmp_path):
     B = np.where(acc < 1.4, 0.01 * acc, 0.014 + 0.2 * (acc - 1.4)) * 1e-3 + 1e-7 * rng.standard_normal(12)
     summaries = [{"acc_harmonic_g": a, "B": b, "se_B_hac": 2e-7, "width_fraction": 0.5} for a, b in zip(acc, B)]
     summaries += [{"acc_harmonic_g": a, "B": 0.02e-3 * a, "se_B_hac": 1e-7, "width_fraction": 1.0} for a in acc[:3]]
-    fits = figures.transition_fits(summaries)
+    fits = transition_fits(summaries)
     assert isinstance(fits[0.5], TransitionFit) and abs(fits[0.5].breakpoint - 1.4) < 0.05
     assert isinstance(fits[1.0], str) and "needs 4" in fits[1.0]
     assert "partially confined" in _format_transition(0.5, fits[0.5], "acc_harmonic_g")
@@ -180,7 +180,7 @@ def test_B_acceleration_transition_on_synthetic_summaries(tmp_path):
     assert any("no hinge fit" in lab for lab in labels)
     assert _is_png(Path(figures.save(fig, tmp_path / "B.png")))
     # the step model: levels either side of one threshold, drawn and printed
-    steps = figures.transition_fits(summaries, model="step")
+    steps = transition_fits(summaries, model="step")
     assert 1.4 < steps[0.5].threshold < 2.2 and steps[0.5].level_above > steps[0.5].level_below
     assert "needs 4" in steps[1.0]
     line = _format_transition(0.5, steps[0.5], "acc_harmonic_g")
@@ -189,7 +189,7 @@ def test_B_acceleration_transition_on_synthetic_summaries(tmp_path):
     labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert any(lab.startswith("step: at ") for lab in labels)
     with pytest.raises(ValueError, match="model must be"):
-        figures.transition_fits(summaries, model="sigmoid")
+        transition_fits(summaries, model="sigmoid")
     # transition.csv: a row a group and model, the reason where a fit could not run
     from apps.analyze import _transition_rows, _write_csv
 
@@ -206,14 +206,14 @@ def test_B_acceleration_transition_on_synthetic_summaries(tmp_path):
 
 
 def test_model_estimates_from_granger_match_a_least_squares_refit(paper_run):
-    from analysis import figures
-    from analysis.causality import granger
+    from analysis.causality import granger, model_estimates
     from analysis.io import load_run
+    from analysis.summary import paired_cycles
 
-    n, h, z = figures.paired_cycles(load_run(paper_run))
+    n, h, z = paired_cycles(load_run(paper_run))
     result = granger(h, z, 1, first_cycle=int(n[0]))
-    from_result = figures.model_estimates(h, z, 1, result=result)
-    refit = figures.model_estimates(h, z, 1, first_cycle=int(n[0]))
+    from_result = model_estimates(h, z, 1, result=result)
+    refit = model_estimates(h, z, 1, first_cycle=int(n[0]))
     np.testing.assert_array_equal(from_result["cycles"], refit["cycles"])
     for key in ("h_in", "z_in", "h_1", "z_1", "h_2", "z_2"):
         scale = np.abs(refit[key.replace("_1", "_in").replace("_2", "_in")]).max()
@@ -221,6 +221,7 @@ def test_model_estimates_from_granger_match_a_least_squares_refit(paper_run):
 
 
 def test_analysis_imports_no_taichi():
-    code = ("import sys, analysis.figures, analysis.io, analysis.summary, apps.analyze; "
+    code = ("import sys, analysis.figures, analysis.fields, analysis.io, analysis.summary, "
+            "analysis.transition, apps.analyze; "
             "sys.exit(1 if 'taichi' in sys.modules else 0)")
     assert subprocess.run([sys.executable, "-c", code], cwd=recordings.ROOT, timeout=120).returncode == 0

@@ -56,9 +56,7 @@ def test_boundaries_carry_the_weight_of_the_bed(bed):
     criterion, at contact frequencies) makes the instantaneous balance off by up to a
     percent, so the impulse is summed step by step; the bed is essentially at rest, so
     the time-averaged lift is the weight. T = 5 ms: over 1 ms the average still follows
-    the bed's residual oscillation (two depositions of this bed that differ by rounding
-    alone gave +2.5 % and -0.6 % over 1 ms, +0.44 % and +0.22 % over 5 ms, +0.20 % and
-    +0.12 % over 10 ms: ``benchmarks/lift_window.py`` in two such checkouts)."""
+    the bed's residual oscillation, by a few per cent."""
     sim, snap, _ = bed
     n = sim.scenes[0].grains.count
     m = sim.states[0].grains["mass"]

@@ -1,7 +1,7 @@
 """A real ``tigrain run assets/scenes/quick.toml`` recording against the contract.
 
 The recording is the shared 5-cycle one of ``tests/recordings.py``. Checked: every
-entity of ``shared/design/recording.md`` on its timeline with its unit and the length the
+entity of docs/recording.md on its timeline with its unit and the length the
 scene's rates give, stable grain ids, the resolved scene, the energy entities (quick.toml
 has ``record.energy = true``) with a balance error within the tolerance of
 ``tests/test_energy.py``, and the field maps.
@@ -12,7 +12,7 @@ import pytest
 
 from analysis.io import load_run
 from recordings import SHORT, recording
-from tigrain.run import ENERGY_SERIES
+from tigrain.io.schema import ENERGY_PATHS
 
 SCALARS_ON_TIME = {
     "/sleeper/settlement": "m", "/sleeper/force": "N", "/sleeper/acceleration": "m/s2",
@@ -97,7 +97,7 @@ def test_energy_balance_is_recorded_and_small(run):
     # the recorded error is the balance of the recorded channels, from the first loading sample
     from tigrain.engine.energy import CHANNELS, balance_error
 
-    paths = {"kinetic": "/energy/kinetic"} | {k: v[0] for k, v in ENERGY_SERIES.items()}
+    paths = {"kinetic": "/energy/kinetic"} | dict(ENERGY_PATHS)
     ch = {k: run.series(paths[k])[1][loading] for k in CHANNELS}
     np.testing.assert_allclose(balance_error(ch), err[loading], rtol=0,
                                atol=1e-12 * np.ptp(work[loading]))

@@ -5,7 +5,6 @@ and must record, to the bit, what that run records when it deposits and loads it
 itself: the set-up's series, frames and messages, and every load cycle after it.
 """
 
-import pickle
 from pathlib import Path
 
 import pytest
@@ -14,6 +13,7 @@ from analysis.io import load_run
 from test_determinism import assert_same_data
 from tigrain.run import run_scene
 from tigrain.scene import load_scene
+from tigrain.protocol.checkpoint import read_extra, read_state, save_state
 from tigrain.protocol.setups import SETUP_FREE_KEYS, setup_key, setup_path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,15 +69,16 @@ def test_a_set_up_of_other_code_is_made_again(runs, tmp_path):
     setups = tmp_path / "setups"
     setups.mkdir()
     path = setup_path(setups, a)
-    with open(setup_path(folder / "setups", a), "rb") as fh:
-        doc = pickle.load(fh)
-    doc["code"] = "0" * 40  # written by another version of the package
-    with open(path, "wb") as fh:
-        pickle.dump(doc, fh)
+    stored = setup_path(folder / "setups", a)
+    extra, arrays = read_extra(stored)
+    meta, fields, params = read_state(stored)
+    extra.pop("host")
+    extra["setup"]["code"] = "0" * 40  # written by another version of the package
+    save_state(path, fields, params, meta["host"], meta["compile_key"], meta["scenes"],
+               extra, arrays)
     run_scene(a, tmp_path / "a.rrd", progress=False, setups=setups)
     assert not any(e.text.startswith("set-up shared") for e in load_run(tmp_path / "a.rrd").log())
-    with open(path, "rb") as fh:
-        assert pickle.load(fh)["code"] != "0" * 40  # stored anew by this code
+    assert read_extra(path)[0]["setup"]["code"] != "0" * 40  # stored anew by this code
 
 
 def test_tigrain_run_shares_set_ups_through_a_folder(tmp_path, capsys):
@@ -97,15 +98,11 @@ def test_paired_ensemble_beds_are_the_plain_runs_to_the_bit():
     batch's scene axis for every variant give the first variant exactly what the same
     scenes give when they set up their own beds, and the other variant (another step)
     starts from the same bed (same first samples' heights, other results)."""
-    import sys
-
     import numpy as np
 
+    from benchmarks import ensemble
     from tigrain.protocol.observers import SampleLog
     from tigrain.protocol.simulation import Simulation
-
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    import ensemble
 
     seeds = [1, 2]
     variants = [["solver.dt=2e-6"], ["solver.dt=1e-6"]]

@@ -480,124 +480,162 @@ def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,
          checkpoints: bool = True, setups: str | Path | None = None) -> list[RunResult]:
     """Run ``scenes`` as one batch, recording scene k into ``outs[k]`` (None: nothing).
     Checkpoints and ``resume`` are for a batch of one scene."""
-    from .io.recorder import Recorder
-    from .io.stop import install_stop_handlers
-
-    t_start = wallclock.perf_counter()
-    S = len(scenes)
-    scene = scenes[0]
-    recorders: list = [None] * S
-    restore = None
-    ckpt = None
-    every = scene.record.checkpoint_cycles if checkpoints and S == 1 else 0
-    extra, arrays = resume if resume is not None else ({}, {})
-    wall_before = float(extra.get("wall_time_s", 0.0))
-    outs = [None if o is None else Path(o) for o in outs]
-    # what made the run: this process, and those of the parts before a resume
-    earlier = _earlier_processes(extra) if resume is not None else []
-    from_cycle = int(extra.get("cycles_done", 0))
-    mine = provenance(runtime.arch_in_use() if runtime.initialised() else "")
-    prov = with_history(mine, earlier, from_cycle)
+    batch = _BatchRun(scenes, outs, cycles=cycles, progress=progress, resume=resume,
+                      checkpoints=checkpoints)
+    batch.open_recorders(spawn, connect)
     try:
-        for k, (sc, out) in enumerate(zip(scenes, outs)):
-            if out is None:
-                continue
-            if checkpoint_path(out).is_dir():
-                raise RecordingError(f"cannot write checkpoints of '{out}': "
-                                     f"'{checkpoint_path(out)}' is a folder")
-            common = dict(scene=scene_to_flat(sc), scene_toml=scene_to_toml(sc),
-                          version=__version__, schema_version=SCHEMA_VERSION, spawn=spawn,
-                          connect=connect, provenance=prov)
-            if resume is None:
-                recorders[k] = Recorder(out, **common)
-                checkpoint_path(out).unlink(missing_ok=True)  # an earlier run's: not this file's
-            else:
-                recorders[k] = Recorder(out, recording_id=extra["recording_id"],
-                                        append_after=int(extra["recording"]["bytes"]), **common)
-    except RecordingError as exc:  # a batch's later file: close the ones already open
-        for recorder in recorders:
-            if recorder is not None:
-                recorder.close(reason=f"error: RecordingError: {exc}", ok=False)
+        batch.simulate(setups)
+    except BaseException as exc:
+        batch.stopped(exc)
         raise
-    if recorders[0] is not None and every > 0:
-        ckpt = checkpoint_path(outs[0])
-    live = [r for r in recorders if r is not None]
-    if live:
-        restore = install_stop_handlers(*live)
-    collectors = [_Collector(k) for k in range(S)]
-    if resume is not None:
-        names = [k[len("cycle_"):] for k in arrays if k.startswith("cycle_")]
-        collectors[0].cycles.add(arrays["cycles_n"], {k: arrays["cycle_" + k] for k in names})
-        collectors[0].openings = int(extra.get("openings", 0))
-    prog = ProgressObserver() if progress else None
-    rec_obs: list = [None] * S
-    results = [RunResult(scene=sc, out=out, provenance=prov) for sc, out in zip(scenes, outs)]
-    n_cycles = scene.load.cycles if cycles is None else cycles
+    finally:
+        batch.release()
+    return batch.finish()
 
-    def save_checkpoint(c: int) -> None:
-        recorder, obs, collector, out = recorders[0], rec_obs[0], collectors[0], outs[0]
+
+class _BatchRun:
+    """The parts of one batch's run (:func:`_run`): its recorders, its simulation, its
+    checkpoints, and how it ends."""
+
+    def __init__(self, scenes: list[Scene], outs: list, *, cycles: int | None,
+                 progress: bool, resume: tuple[dict, dict] | None, checkpoints: bool):
+        self.t_start = wallclock.perf_counter()
+        self.scenes = scenes
+        self.scene = scene = scenes[0]
+        S = len(scenes)
+        self.outs = [None if o is None else Path(o) for o in outs]
+        self.recorders: list = [None] * S
+        self.rec_obs: list = [None] * S
+        self.restore = None
+        self.ckpt = None
+        self.sim = None
+        self.every = scene.record.checkpoint_cycles if checkpoints and S == 1 else 0
+        self.resume = resume
+        self.extra, self.arrays = resume if resume is not None else ({}, {})
+        self.wall_before = float(self.extra.get("wall_time_s", 0.0))
+        # what made the run: this process, and those of the parts before a resume
+        self.earlier = _earlier_processes(self.extra) if resume is not None else []
+        self.from_cycle = int(self.extra.get("cycles_done", 0))
+        self.mine = provenance(runtime.arch_in_use() if runtime.initialised() else "")
+        self.prov = with_history(self.mine, self.earlier, self.from_cycle)
+        self.collectors = [_Collector(k) for k in range(S)]
+        if resume is not None:
+            names = [k[len("cycle_"):] for k in self.arrays if k.startswith("cycle_")]
+            self.collectors[0].cycles.add(self.arrays["cycles_n"],
+                                          {k: self.arrays["cycle_" + k] for k in names})
+            self.collectors[0].openings = int(self.extra.get("openings", 0))
+        self.prog = ProgressObserver() if progress else None
+        self.results = [RunResult(scene=sc, out=out, provenance=self.prov)
+                        for sc, out in zip(scenes, self.outs)]
+        self.n_cycles = scene.load.cycles if cycles is None else cycles
+
+    def open_recorders(self, spawn: bool, connect: str | None) -> None:
+        """A recorder a recorded scene (new, or continuing a checkpoint's recording), and
+        the stop handlers that close them."""
+        from .io.recorder import Recorder
+        from .io.stop import install_stop_handlers
+
+        extra = self.extra
+        try:
+            for k, (sc, out) in enumerate(zip(self.scenes, self.outs)):
+                if out is None:
+                    continue
+                if checkpoint_path(out).is_dir():
+                    raise RecordingError(f"cannot write checkpoints of '{out}': "
+                                         f"'{checkpoint_path(out)}' is a folder")
+                common = dict(scene=scene_to_flat(sc), scene_toml=scene_to_toml(sc),
+                              version=__version__, schema_version=SCHEMA_VERSION,
+                              spawn=spawn, connect=connect, provenance=self.prov)
+                if self.resume is None:
+                    self.recorders[k] = Recorder(out, **common)
+                    checkpoint_path(out).unlink(missing_ok=True)  # an earlier run's
+                else:
+                    self.recorders[k] = Recorder(
+                        out, recording_id=extra["recording_id"],
+                        append_after=int(extra["recording"]["bytes"]), **common)
+        except RecordingError as exc:  # a batch's later file: close the ones already open
+            for recorder in self.recorders:
+                if recorder is not None:
+                    recorder.close(reason=f"error: RecordingError: {exc}", ok=False)
+            raise
+        if self.recorders[0] is not None and self.every > 0:
+            self.ckpt = checkpoint_path(self.outs[0])
+        live = [r for r in self.recorders if r is not None]
+        if live:
+            self.restore = install_stop_handlers(*live)
+
+    def save_checkpoint(self, c: int) -> None:
+        """The state after cycle ``c``, beside the recording flushed to that point."""
+        recorder, obs, collector = self.recorders[0], self.rec_obs[0], self.collectors[0]
         obs.flush_series()
         n_bytes = recorder.flush(pin=True)  # the checkpoint refers to these bytes
         n, cols = collector.cycles.peek()
         meta = {
             "kind": CHECKPOINT_KIND, "format": CHECKPOINT_FORMAT,
             "tigrain_version": __version__, "schema_version": SCHEMA_VERSION,
-            "recording_id": recorder.recording_id, "recording": _fingerprint(out, n_bytes),
-            "scene_toml": scene_to_toml(scene), "cycles": int(n_cycles), "cycles_done": int(c),
-            "recorder": recorder.state(), "openings": int(collector.openings),
-            "wall_time_s": wall_before + wallclock.perf_counter() - t_start,
-            "processes": [*earlier, process_entry(mine, from_cycle)],
+            "recording_id": recorder.recording_id,
+            "recording": _fingerprint(self.outs[0], n_bytes),
+            "scene_toml": scene_to_toml(self.scene), "cycles": int(self.n_cycles),
+            "cycles_done": int(c), "recorder": recorder.state(),
+            "openings": int(collector.openings),
+            "wall_time_s": self.wall_before + wallclock.perf_counter() - self.t_start,
+            "processes": [*self.earlier, process_entry(self.mine, self.from_cycle)],
         }
         saved = {**obs.state_arrays(), "cycles_n": n.astype(np.int64)}
         saved.update({"cycle_" + k: v for k, v in cols.items()})
         try:
-            sim.save_checkpoint(ckpt, meta, saved)
+            self.sim.save_checkpoint(self.ckpt, meta, saved)
         except OSError as exc:
             raise RecordingError(
-                f"cannot write checkpoint '{ckpt}': {exc.strerror or exc}; the run stopped "
-                f"(the recording holds every cycle up to {c})") from None
+                f"cannot write checkpoint '{self.ckpt}': {exc.strerror or exc}; the run "
+                f"stopped (the recording holds every cycle up to {c})") from None
 
-    try:
-        sim = Simulation(scenes)
-        if not mine["arch"]:  # the backend is known once the engine is built
-            mine["arch"] = runtime.arch_in_use()
-            prov = with_history(mine, earlier, from_cycle)
-            for r in results:
-                r.provenance = prov
-            for k, recorder in enumerate(recorders):
+    def simulate(self, setups: str | Path | None) -> None:
+        """Build the simulation, set it up (or take a checkpoint's or a shared set-up's
+        state) and run the load cycles."""
+        self.sim = sim = Simulation(self.scenes)
+        if not self.mine["arch"]:  # the backend is known once the engine is built
+            self.mine["arch"] = runtime.arch_in_use()
+            self.prov = with_history(self.mine, self.earlier, self.from_cycle)
+            for r in self.results:
+                r.provenance = self.prov
+            for recorder in self.recorders:
                 if recorder is not None:
-                    recorder.set_provenance(prov)
-        if resume is not None:
-            sim.load_checkpoint(checkpoint_path(outs[0]))
-        for k, recorder in enumerate(recorders):
+                    recorder.set_provenance(self.prov)
+        if self.resume is not None:
+            sim.load_checkpoint(checkpoint_path(self.outs[0]))
+        for k, recorder in enumerate(self.recorders):
             if recorder is not None:
-                rec_obs[k] = RecordingObserver(recorder, sim, k)
-        if resume is not None and rec_obs[0] is not None:
-            rec_obs[0].restore_arrays(arrays)
-            recorders[0].restore_state(extra["recorder"])
-        sim.observer = Fanout(*rec_obs, prog, *collectors)
-        if resume is None and setups is not None and S == 1:
+                self.rec_obs[k] = RecordingObserver(recorder, sim, k)
+        if self.resume is not None and self.rec_obs[0] is not None:
+            self.rec_obs[0].restore_arrays(self.arrays)
+            self.recorders[0].restore_state(self.extra["recorder"])
+        sim.observer = Fanout(*self.rec_obs, self.prog, *self.collectors)
+        if self.resume is None and setups is not None and len(self.scenes) == 1:
             from .protocol.setups import shared_setup
 
-            shared_setup(sim, setups, progress=progress)
-        elif resume is None:
+            shared_setup(sim, setups, progress=self.prog is not None)
+        elif self.resume is None:
             sim.setup()
-        for k, st in enumerate(sim.states):
-            results[k].bed, results[k].deposition = st.equilibrium, st.deposition
-            results[k].static = st.static
-        if scene.sleeper.enabled and n_cycles > 0:
-            sim.load_cycles(n_cycles, checkpoint_every=every if ckpt is not None else 0,
-                            on_checkpoint=save_checkpoint)
+        for result, st in zip(self.results, sim.states):
+            result.bed, result.deposition = st.equilibrium, st.deposition
+            result.static = st.static
+        if self.scene.sleeper.enabled and self.n_cycles > 0:
+            sim.load_cycles(self.n_cycles,
+                            checkpoint_every=self.every if self.ckpt is not None else 0,
+                            on_checkpoint=self.save_checkpoint)
         else:
-            for k in range(S):  # writes the set-up frames
+            for k in range(len(self.scenes)):  # writes the set-up frames
                 sim.observer.on_phase(k, "loading", {"cycles": 0})
-        for r in results:
+        for r in self.results:
             r.wall_time = dict(sim.wall_time)
-    except BaseException as exc:
+
+    def stopped(self, exc: BaseException) -> None:
+        """The run stopped on ``exc``: each open recording says why."""
         reason = _reason(exc)
-        for r in results:
+        for r in self.results:
             r.stop_reason = reason
-        for obs, recorder in zip(rec_obs, recorders):
+        for obs, recorder in zip(self.rec_obs, self.recorders):
             if recorder is None or recorder.closed:
                 continue
             try:
@@ -606,32 +644,36 @@ def _run(scenes: list[Scene], outs: list, *, cycles: int | None, progress: bool,
                 recorder.close(reason=getattr(exc, "reason", reason), ok=False)
             except RecordingError:
                 pass  # the recorder kept the file readable; the first error is the one to report
-        raise
-    finally:
-        if prog is not None:
-            prog.close()
-        if restore is not None:
-            restore()
-    total = wall_before + wallclock.perf_counter() - t_start
-    for result, collector, obs, recorder, out in zip(results, collectors, rec_obs, recorders,
-                                                     outs):
-        n, cols = collector.cycles.take()
-        if n is not None:
-            result.cycles = n.astype(int)
-            result.cycle_settlement = cols["settlement"]
-            result.cycle_permanent = cols["permanent_contacts"]
-            result.cycle_peak_acc = cols["peak_acceleration"]
-            result.cycle_acc_amplitude = cols["acceleration_amplitude"]
-        result.openings = collector.openings
-        result.wall_time["total"] = total
-        if recorder is not None:
-            obs.close()
-            set_setup_properties(recorder, result.bed, result.deposition, result.static)
-            recorder.set_property("wall_time_s", total)
-            recorder.close(reason="completed", ok=True, footer=False)
-            checkpoint_path(out).unlink(missing_ok=True)  # before the file changes (add_footer)
-            recorder.add_footer()
-    return results
+
+    def release(self) -> None:
+        if self.prog is not None:
+            self.prog.close()
+        if self.restore is not None:
+            self.restore()
+
+    def finish(self) -> list[RunResult]:
+        """The results, and each recording closed with its summary properties."""
+        total = self.wall_before + wallclock.perf_counter() - self.t_start
+        for result, collector, obs, recorder, out in zip(self.results, self.collectors,
+                                                         self.rec_obs, self.recorders,
+                                                         self.outs):
+            n, cols = collector.cycles.take()
+            if n is not None:
+                result.cycles = n.astype(int)
+                result.cycle_settlement = cols["settlement"]
+                result.cycle_permanent = cols["permanent_contacts"]
+                result.cycle_peak_acc = cols["peak_acceleration"]
+                result.cycle_acc_amplitude = cols["acceleration_amplitude"]
+            result.openings = collector.openings
+            result.wall_time["total"] = total
+            if recorder is not None:
+                obs.close()
+                set_setup_properties(recorder, result.bed, result.deposition, result.static)
+                recorder.set_property("wall_time_s", total)
+                recorder.close(reason="completed", ok=True, footer=False)
+                checkpoint_path(out).unlink(missing_ok=True)  # before add_footer rewrites it
+                recorder.add_footer()
+        return self.results
 
 
 def set_setup_properties(recorder, bed: dict, deposition: dict, static: dict) -> None:

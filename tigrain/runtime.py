@@ -160,7 +160,7 @@ def clear_stale_cache_lock(cache_dir: Path,
 
 def ti_options(text: str) -> dict:
     """Taichi compile options from ``TIGRAIN_TI_OPTIONS`` (``name=value,name=value``), for
-    experiments such as ``benchmarks/paired.py . . --new-env TIGRAIN_TI_OPTIONS=flatten_if=1``:
+    experiments such as ``python -m benchmarks.paired . . --new-env TIGRAIN_TI_OPTIONS=flatten_if=1``:
     each name must be a field of Taichi's compile configuration; values are booleans
     (``true``/``false``, ``1``/``0`` for a boolean field), integers or floats. Taichi's
     offline cache keeps kernels compiled under other options apart (checked with

@@ -1,6 +1,6 @@
 """Scene configuration: frozen dataclasses loaded from TOML, validated before any kernel runs.
 
-A scene file has the sections of ``shared/design/scene.md``: ``[grains]``, ``[container]``,
+A scene file (docs/scene-keys.md) has the sections ``[grains]``, ``[container]``,
 ``[contact]``, ``[sleeper]``, ``[load]``, ``[solver]``, ``[protocol]``, ``[record]``, plus
 the top-level ``name`` and ``seed``. Every key is SI unless its name says otherwise.
 

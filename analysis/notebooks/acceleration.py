@@ -32,8 +32,8 @@ from pathlib import Path
 from analysis import figures
 from analysis.notebook import figures_dir, recording_paths, smoke
 from analysis.io import load_run
-from analysis.settlement import TransitionFit
 from analysis.summary import summarize_run
+from analysis.transition import CONFINEMENT_LABELS, TransitionFit, group_label, transition_fits
 
 SMOKE = smoke()
 RUNS = os.environ.get("TIGRAIN_RUNS", "runs")
@@ -67,7 +67,7 @@ for s in summaries:
     if key is not None and abs(key - float(wf)) < 1e-9:
         groups[key].append(s)
 for key, group in groups.items():
-    print(f"{figures.CONFINEMENT_LABELS[key]} (width fraction {key:g}): {len(group)} run(s)")
+    print(f"{CONFINEMENT_LABELS[key]} (width fraction {key:g}): {len(group)} run(s)")
     for s in sorted(group, key=lambda s: s.get(ACC) or 0.0):
         B = "-" if s["B"] is None else f"{s['B'] * 1e3:.4g} mm"
         acc = "-" if s.get(ACC) is None else f"{s[ACC]:.3g} g"
@@ -80,24 +80,24 @@ for key, group in groups.items():
 # ## Figure `ouv_B_Acc` with the transition
 
 # %%
-fits = figures.transition_fits(summaries, acc_key=ACC, min_runs=4)
+fits = transition_fits(summaries, acc_key=ACC, min_runs=4)
 for key, fit in fits.items():
     if isinstance(fit, TransitionFit):
         lo, hi = fit.breakpoint_interval
-        print(f"{figures.group_label(key)}: breakpoint {fit.breakpoint:.3g} g "
+        print(f"{group_label(key)}: breakpoint {fit.breakpoint:.3g} g "
               f"({100 * fit.level:.0f} % interval {lo:.3g}-{hi:.3g}{', at bound' if fit.interval_at_bound else ''}); "
               f"slopes {fit.slope_below * 1e3:.3g} and {fit.slope_above * 1e3:.3g} mm/g (paper: transition near 1.4 g)")
     else:
-        print(f"{figures.group_label(key)}: no transition fit ({fit})")
+        print(f"{group_label(key)}: no transition fit ({fit})")
 # The step model: B at two levels either side of one acceleration (a bed that holds or
 # gives way); the hinge above smears a step over the gap between the two groups of runs.
-steps = figures.transition_fits(summaries, acc_key=ACC, min_runs=4, model="step")
+steps = transition_fits(summaries, acc_key=ACC, min_runs=4, model="step")
 for key, step in steps.items():
     if isinstance(step, str):
-        print(f"{figures.group_label(key)}: no step fit ({step})")
+        print(f"{group_label(key)}: no step fit ({step})")
         continue
     lo, hi = step.threshold_interval
-    print(f"{figures.group_label(key)}: step at {step.threshold:.3g} g (between runs at {step.gap[0]:.3g} and "
+    print(f"{group_label(key)}: step at {step.threshold:.3g} g (between runs at {step.gap[0]:.3g} and "
           f"{step.gap[1]:.3g} g; bootstrap {100 * step.level:.0f} %: {lo:.3g}-{hi:.3g}); B = "
           f"{step.level_below * 1e3:.3g} mm below, {step.level_above * 1e3:.3g} mm above")
 fig_B = figures.plot_B_acceleration(summaries, acc_key=ACC, fits=fits, steps=steps)

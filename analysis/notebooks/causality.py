@@ -32,7 +32,7 @@ from analysis import figures
 from analysis.notebook import figures_dir, recording_paths, smoke
 from analysis.causality import granger, min_length
 from analysis.io import load_run
-from analysis.summary import default_lags, summarize_run
+from analysis.summary import default_lags, paired_cycles, summarize_run
 from analysis.table import PAPER_TABLE_1, format_table, table_rows
 
 SMOKE = smoke()
@@ -56,7 +56,7 @@ print(f"{len(runs)} run(s); figures to {FIGURES}")
 # `h(n) = <h(t)>` and `z(n) = <z(t)>` over each period. Shown for the longest run.
 
 # %%
-longest = max(runs, key=lambda r: figures.paired_cycles(r)[0].size)
+longest = max(runs, key=lambda r: paired_cycles(r)[0].size)
 fig_filtre = figures.plot_permanent_contacts(longest, max_cycles=None if not SMOKE else 25)
 figures.save(fig_filtre, FIGURES / "filtre.png")
 fig_filtre
@@ -71,7 +71,7 @@ fig_filtre
 # smoke pass.
 
 # %%
-n, h, z = figures.paired_cycles(longest)
+n, h, z = paired_cycles(longest)
 lags = LAGS or default_lags(n.size)
 if n.size >= min_length(lags):
     ols = granger(h, z, lags, reading="joint", first_cycle=int(n[0]))

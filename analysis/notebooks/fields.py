@@ -17,7 +17,7 @@
 # less loaded region).
 #
 # Maps come from the recording's `/fields` when the run wrote them; otherwise they are
-# computed from the grain frames (`analysis.figures.grain_maps`, mean over the loading
+# computed from the grain frames (`analysis.fields.grain_maps`, mean over the loading
 # phase) and the residual displacement from the first loading frame and the last frame.
 #
 # Inputs (environment): `TIGRAIN_RUNS` (folder or files, separated by `:`; default
@@ -32,8 +32,10 @@ from pathlib import Path
 import numpy as np
 
 from analysis import figures
+from analysis.fields import field_maps, residual_displacement
 from analysis.notebook import figures_dir, recording_paths, smoke
 from analysis.io import load_run
+from analysis.summary import cycle_series
 
 SMOKE = smoke()
 RUNS = os.environ.get("TIGRAIN_RUNS", "runs")
@@ -52,7 +54,7 @@ runs = [load_run(p) for p in paths]
 
 def preference(run):
     partial = abs(float(run.scene.get("sleeper.width_fraction") or 0.0) - 0.5) < 1e-9
-    return (partial, figures.cycle_series(run, "/cycles/settlement")[0].size)
+    return (partial, cycle_series(run, "/cycles/settlement")[0].size)
 
 
 run = max(runs, key=preference)
@@ -63,7 +65,7 @@ print(f"mapping {run.path}: {figures.run_label(run)}; recorded fields: {sorted(r
 
 # %%
 MAX_FRAMES = 5 if SMOKE else None
-maps, source = figures.field_maps(run, max_frames=MAX_FRAMES)
+maps, source = field_maps(run, max_frames=MAX_FRAMES)
 print(f"maps: {source}")
 fig_maps = figures.plot_field_maps(run, maps=maps, source=source)
 figures.save(fig_maps, FIGURES / "fields.png")
@@ -100,7 +102,7 @@ fig_openings
 # %%
 fig_residual = figures.plot_residual_displacement(run)
 figures.save(fig_residual, FIGURES / "residual_displacement.png")
-outlines, dy, (t0, t1) = figures.residual_displacement(run)
+outlines, dy, (t0, t1) = residual_displacement(run)
 print(f"residual vertical displacement from t = {t0:.3g} s to {t1:.3g} s: "
       f"min {dy.min() * 1e3:.3g} mm, median {np.median(dy) * 1e3:.3g} mm, max {dy.max() * 1e3:.3g} mm")
 fig_residual

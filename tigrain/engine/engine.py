@@ -25,7 +25,7 @@ from taichi.lang.util import to_numpy_type
 from .. import runtime
 from .bodies import Bodies
 from .contacts import Contacts
-from .fields import STATE_FIELDS, Buffers, Model, State, place_scene_structs
+from .fields import STATE_FIELDS, STATE_VERSION, Buffers, Model, State, place_scene_structs
 from .layout import AC, SCENE_PARAMS, Layout, PARAM
 from .motion import Motion
 from .neighbours import Neighbours
@@ -55,8 +55,8 @@ class Engine(Bodies, Neighbours, Contacts, Motion, Step, Schedules):
     # ==================================================================================
     # host side
     # ==================================================================================
-    #: version of the state's layout (field shapes): part of cache keys
-    STATE_VERSION = 4
+    #: version of the state's layout (tigrain.engine.fields)
+    STATE_VERSION = STATE_VERSION
     #: fields that make up the state of a run (checkpoints): tigrain.engine.fields
     STATE_FIELDS = STATE_FIELDS
 

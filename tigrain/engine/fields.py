@@ -28,7 +28,7 @@ import taichi as ti
 
 from .layout import ACC_STRIDE, ENERGY_ACC, N_PARAMS, N_STEP_STATS, SAMPLE_CHANNELS, Layout
 
-__all__ = ["Model", "State", "Buffers", "STATE_FIELDS", "place_scene_structs"]
+__all__ = ["Model", "State", "Buffers", "STATE_FIELDS", "STATE_VERSION", "place_scene_structs"]
 
 
 class Model:
@@ -157,6 +157,8 @@ class Buffers:
 
 #: Every field a checkpoint stores.
 STATE_FIELDS = Model.NAMES + State.NAMES + Buffers.STORED
+#: Version of the stored state's layout (field shapes): part of cache keys (4: the pair gaps).
+STATE_VERSION = 4
 
 
 def place_scene_structs(S: int, state: State, buffers: Buffers) -> None:

@@ -52,7 +52,7 @@ class Schedules:
         """Scene-serial schedule: each scene advances ``n_samples`` sample intervals.
 
         One task a scene. The CPU backend runs a top-level loop of fewer than about 1024
-        iterations on one thread (``shared/design/platform.md``), so the loop runs over
+        iterations on one thread, so the loop runs over
         ``SCENE_PAD`` iterations a scene in blocks of that size, the first of each
         doing the scene's work: a batch then spreads over the thread pool. One scene runs
         serially (a parallel launch costs 0.1-0.5 ms on the CPU, see Engine.read).

@@ -1,7 +1,7 @@
 """Contact geometry of convex polygons: overlap area, crossing points, contact frame.
 
 Pure ``ti.func`` s, no state. The method (one reading of the paper's "contact segment
-relating the couple of intersection points", ``shared/design/model.md``):
+relating the couple of intersection points", docs/paper.md):
 
 * Each edge of P is clipped against the half-planes of Q's edges (Cyrus-Beck): the piece
   of the edge inside Q is ``[t0, t1]`` in the edge's parameter. The pieces of P inside Q

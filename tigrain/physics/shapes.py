@@ -3,7 +3,7 @@
 A shape builder takes ``(r1, r2, theta, n_vertices)`` and returns the ``(n, 2)`` vertices
 of a convex polygon in counter-clockwise order. The paper's grain (its figure is missing)
 is read as the hexagon inscribed in the ellipse of semi-axes ``r1``, ``r2`` rotated by
-``theta`` (``shared/design/model.md``); other readings register in :data:`SHAPES`.
+``theta`` (docs/paper.md); other readings register in :data:`SHAPES`.
 
 Vertices are stored in the body frame, centred on the polygon's centroid (shoelace
 formulas), so that the pose (x, y, angle) rebuilds the outline exactly.
