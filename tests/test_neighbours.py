@@ -26,7 +26,7 @@ import oracles
 from conftest import bed_scene
 from tigrain.engine import FLOOR, SYMMETRY, WALL, Engine
 from tigrain.scene import G
-from tigrain import simulation
+from tigrain.protocol import simulation
 from tigrain.scene import load_scene
 from tigrain.protocol.simulation import Simulation
 

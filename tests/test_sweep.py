@@ -386,7 +386,7 @@ def test_quick_preset_on_two_workers_then_resume(tmp_path, capsys):
     # The four runs of one bed share its set-up: one run made it, three took it.
     from analysis.io import load_run
 
-    assert len(list((out / "setups").glob("setup-*.pkl"))) == 1
+    assert len(list((out / "setups").glob("setup-*.npz"))) == 1
     took = [r for r in ids if any(e.text.startswith("set-up shared")
                                   for e in load_run(out / f"{r}.rrd").log())]
     assert len(took) == 3

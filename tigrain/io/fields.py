@@ -1,7 +1,7 @@
 """Coordination-number and solid-fraction maps of a bed, averaged over frames.
 
 One logic for both ends: the recorder accumulates the maps while a run goes
-(``/fields/coordination``, ``/fields/solid_fraction``) and :func:`analysis.figures.grain_maps`
+(``/fields/coordination``, ``/fields/solid_fraction``) and :func:`analysis.fields.grain_maps`
 computes them from a recording's frames when the run did not. numpy only.
 
 The container ``[0, width] x [0, height]`` is cut into square cells of side ``cell``, whole
