@@ -1,13 +1,16 @@
 """The rows of `docs/results.md`'s 1000-cycle Table 1 tables, read from the recordings.
 
-    python benchmarks/long_run_rows.py RUN.rrd [RUN.rrd ...]
+    python -m benchmarks.long_run_rows RUN.rrd [RUN.rrd ...]
 
-For each recording: the sweep's readings (``tigrain.sweep.readings``: the log law over
+For each recording: the sweep's readings (``analysis.readings.readings``: the log law over
 all cycles, both Granger tests at ``l = N / 100``, the contact loss), the log law's ``B``
 over cycles 1-100 and 100-N (``analysis.settlement.fit_log_law``), the median and largest
 peak acceleration over the cycles, the cycle settlement at N = 10, 100 and the last cycle,
 and the permanent contacts at N = 1, 100 and the last; printed as one Markdown row each,
 with the paper's chi2 (``analysis.table.PAPER_TABLE_1``). Taichi-free.
+
+Its numbers: docs/results.md, 'Table 1's 20 Hz row at the paper's 1000 cycles' and
+'Table 1 at 1000 cycles: the nine runs'.
 """
 
 import sys
@@ -18,7 +21,7 @@ import numpy as np
 from analysis.io import load_run
 from analysis.settlement import fit_log_law
 from analysis.table import PAPER_TABLE_1
-from tigrain.sweep import readings
+from analysis.readings import readings
 
 HEADER = ("| f Hz | dF kN | paper chi2 | F joint | reject | F z->h | reject | B mm (HAC se) | r2 "
           "| B, cycles 1-100 / 100-N | peak a g, median (max) | settlement at N = 10 / 100 / "

@@ -37,7 +37,7 @@ def test_settled_case_record(tmp_path):
     assert rec["grain_steps_per_s_min"] <= rec["grain_steps_per_s"] <= rec[
         "grain_steps_per_s_max"]
     assert rec["peak_rss_mb"] > 10
-    from tigrain.provenance import source_commit
+    from tigrain.io.provenance import source_commit
 
     assert (rec["git_commit"], rec["git_modified"]) == source_commit()  # the code measured
     # the machine's noise over the timed segments (Linux: /proc/stat, the load average)
@@ -77,8 +77,7 @@ def test_lammps_reference_offsets_each_outline_by_its_rounding():
     parallel to the grain's edge, ``r`` inside it."""
     import numpy as np
 
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    import lammps_reference
+    from benchmarks import lammps_reference
 
     rng = np.random.default_rng(3)
     checked = 0
@@ -103,8 +102,7 @@ def test_lammps_reference_offsets_each_outline_by_its_rounding():
 def test_lammps_reference_times_tigrain_inside_the_lammps_window_only():
     """``--together``: tigrain's rate comes from its segments lying wholly inside LAMMPS's
     timed window; a segment that starts before or ends after it does not count."""
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    import lammps_reference
+    from benchmarks import lammps_reference
 
     out = "\n".join(["[Taichi] version ...", "READY",
                      "SEG 9.5 10.5 1000",  # starts before the window

@@ -13,7 +13,7 @@ import pytest
 from conftest import bed_scene
 from tigrain.engine import FLOOR, SYMMETRY, WALL
 from tigrain.scene import G
-from tigrain.simulation import Simulation
+from tigrain.protocol.simulation import Simulation
 
 
 @pytest.fixture(scope="module")
@@ -56,9 +56,7 @@ def test_boundaries_carry_the_weight_of_the_bed(bed):
     criterion, at contact frequencies) makes the instantaneous balance off by up to a
     percent, so the impulse is summed step by step; the bed is essentially at rest, so
     the time-averaged lift is the weight. T = 5 ms: over 1 ms the average still follows
-    the bed's residual oscillation (two depositions of this bed that differ by rounding
-    alone gave +2.5 % and -0.6 % over 1 ms, +0.44 % and +0.22 % over 5 ms, +0.20 % and
-    +0.12 % over 10 ms: ``benchmarks/lift_window.py`` in two such checkouts)."""
+    the bed's residual oscillation, by a few per cent."""
     sim, snap, _ = bed
     n = sim.scenes[0].grains.count
     m = sim.states[0].grains["mass"]
@@ -115,7 +113,7 @@ def test_no_grain_outside_the_container(bed):
 def test_sleeper_is_placed_on_the_outline_not_only_the_vertices_under_it():
     """A grain straddling the sleeper's edge reaches highest where its edge crosses
     x = x_R, above each of its vertices under the sleeper: the sleeper goes there."""
-    from tigrain.simulation import outline_top
+    from tigrain.protocol.simulation import outline_top
 
     x_r = 0.025
     # seed 4 of quick.toml at dt 5e-7 s: grain 34 after deposition

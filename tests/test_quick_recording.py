@@ -1,7 +1,7 @@
 """A real ``tigrain run assets/scenes/quick.toml`` recording against the contract.
 
 The recording is the shared 5-cycle one of ``tests/recordings.py``. Checked: every
-entity of ``shared/design/recording.md`` on its timeline with its unit and the length the
+entity of docs/recording.md on its timeline with its unit and the length the
 scene's rates give, stable grain ids, the resolved scene, the energy entities (quick.toml
 has ``record.energy = true``) with a balance error within the tolerance of
 ``tests/test_energy.py``, and the field maps.
@@ -12,7 +12,7 @@ import pytest
 
 from analysis.io import load_run
 from recordings import SHORT, recording
-from tigrain.run import ENERGY_SERIES
+from tigrain.io.schema import ENERGY_PATHS
 
 SCALARS_ON_TIME = {
     "/sleeper/settlement": "m", "/sleeper/force": "N", "/sleeper/acceleration": "m/s2",
@@ -41,7 +41,7 @@ def test_identity_and_scene(run):
 
 
 def test_setup_phase_times_without_damping(run):
-    from tigrain.sweep import setup_damped
+    from analysis.readings import setup_damped
 
     for phase in ("deposition", "static"):
         assert 0 < run.properties[f"setup.{phase}_time_s"] < run.scene["protocol.max_time"]
@@ -95,9 +95,9 @@ def test_energy_balance_is_recorded_and_small(run):
     loading = t > 0
     assert np.abs(err[loading]).max() < 0.02 * np.ptp(work[loading])
     # the recorded error is the balance of the recorded channels, from the first loading sample
-    from tigrain.energy import CHANNELS, balance_error
+    from tigrain.engine.energy import CHANNELS, balance_error
 
-    paths = {"kinetic": "/energy/kinetic"} | {k: v[0] for k, v in ENERGY_SERIES.items()}
+    paths = {"kinetic": "/energy/kinetic"} | dict(ENERGY_PATHS)
     ch = {k: run.series(paths[k])[1][loading] for k in CHANNELS}
     np.testing.assert_allclose(balance_error(ch), err[loading], rtol=0,
                                atol=1e-12 * np.ptp(work[loading]))
@@ -118,7 +118,7 @@ def test_field_maps(run):
 
 def test_provenance_of_the_run(run):
     """The run says what made it: this checkout's commit, the backend it ran on."""
-    from tigrain.provenance import source_commit
+    from tigrain.io.provenance import source_commit
 
     prov = run.provenance
     assert prov["arch"] == "x64" and prov["tigrain_version"] == run.tigrain_version
