@@ -48,6 +48,7 @@ from .settlement import LawFit, fit_log_law
 from .summary import cycle_series, paired_cycles  # re-exported: defined in analysis.summary
 from .transition import StepFit, TransitionFit, _groups, _usable
 from .transition import CONFINEMENT_LABELS, group_label, transition_fits  # re-exported: defined in analysis.transition
+from tigrain.io.schema import CYCLE_PATHS, SAMPLE_PATHS
 
 __all__ = [
     "run_label",
@@ -154,7 +155,7 @@ def plot_settlement(runs, n_min: float = 1, fits: Sequence[LawFit | None] | None
     fig = _figure(10, 4)
     ax_n, ax_ln = fig.subplots(1, 2)
     for k, run in enumerate(runs):
-        n, h = cycle_series(run, "/cycles/settlement")
+        n, h = cycle_series(run, CYCLE_PATHS["settlement"])
         label = labels[k] if labels is not None else run_label(run)
         color = f"C{k % 10}"
         fit = fits[k] if fits is not None else None
@@ -182,7 +183,7 @@ def plot_settlement(runs, n_min: float = 1, fits: Sequence[LawFit | None] | None
     ax_n.legend(fontsize=7, loc="best")
     ax_n.set_title("settlement per cycle, log law h = A + B ln n", fontsize=10)
     ax_ln.set_title(f"fit window n \u2265 {n_min:g}", fontsize=10)
-    if not any(cycle_series(r, "/cycles/settlement")[0].size for r in runs):
+    if not any(cycle_series(r, CYCLE_PATHS["settlement"])[0].size for r in runs):
         _note(ax_n, "no per-cycle settlement in the recording")
     return fig
 
@@ -198,8 +199,8 @@ def plot_permanent_contacts(run, max_cycles: float | None = None) -> Figure:
     fig = _figure(9, 5.5)
     ax_h, ax_z = fig.subplots(2, 1, sharex=True)
     for ax, series, cycles, scale, ylabel in (
-        (ax_h, "/sleeper/settlement", "/cycles/settlement", MM, "settlement h (mm)"),
-        (ax_z, "/contacts/permanent", "/cycles/permanent_contacts", 1.0, "permanent contacts z"),
+        (ax_h, SAMPLE_PATHS["settlement"], CYCLE_PATHS["settlement"], MM, "settlement h (mm)"),
+        (ax_z, SAMPLE_PATHS["permanent"], CYCLE_PATHS["permanent_contacts"], 1.0, "permanent contacts z"),
     ):
         t, x = _time_series(run, series)
         keep = t >= 0
@@ -233,13 +234,13 @@ def plot_response(runs, max_cycles: float = 25, labels: Sequence[str] | None = N
         f = _frequency(run) or 1.0
         color = f"C{k % 10}"
         label = labels[k] if labels is not None else run_label(run)
-        t, h = _time_series(run, "/sleeper/settlement")
+        t, h = _time_series(run, SAMPLE_PATHS["settlement"])
         keep = (t >= 0) & (t * f <= max_cycles)
         ax_h.plot(t[keep] * f, h[keep] * MM, lw=0.8, color=color, label=label)
-        t, c = _time_series(run, "/contacts/count")
+        t, c = _time_series(run, SAMPLE_PATHS["contacts"])
         keep = (t >= 0) & (t * f <= max_cycles)
         ax_c.plot(t[keep] * f, c[keep], lw=0.6, color=color, label=f"{label}: all")
-        t, z = _time_series(run, "/contacts/permanent")
+        t, z = _time_series(run, SAMPLE_PATHS["permanent"])
         keep = (t >= 0) & (t * f <= max_cycles)
         ax_c.plot(t[keep] * f, z[keep], "--", lw=0.8, color=color, label=f"{label}: permanent")
     ax_h.set_ylabel("settlement h (mm)")

@@ -29,6 +29,7 @@ import numpy as np
 from . import _validate as v
 from .causality import granger
 from .settlement import fit_log_law
+from tigrain.io.schema import CYCLE_PATHS
 
 __all__ = ["RunLike", "SCENE_KEYS", "cycle_series", "paired_cycles", "summarize_run", "default_lags"]
 
@@ -67,8 +68,8 @@ def cycle_series(run, path: str) -> tuple[np.ndarray, np.ndarray]:
 
 def paired_cycles(run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(n, h, z)``: settlement (m) and permanent contacts on the cycles both hold."""
-    n_h, h = cycle_series(run, "/cycles/settlement")
-    n_z, z = cycle_series(run, "/cycles/permanent_contacts")
+    n_h, h = cycle_series(run, CYCLE_PATHS["settlement"])
+    n_z, z = cycle_series(run, CYCLE_PATHS["permanent_contacts"])
     common, ih, iz = np.intersect1d(n_h, n_z, return_indices=True)
     return common, h[ih], z[iz]
 
@@ -140,10 +141,10 @@ def summarize_run(
     }
     out.update({key: scene.get(name) for key, name in SCENE_KEYS.items()})
 
-    n_h, h = cycle_series(run, "/cycles/settlement")
-    n_z, z = cycle_series(run, "/cycles/permanent_contacts")
-    _, acc = cycle_series(run, "/cycles/peak_acceleration")
-    _, harmonic = cycle_series(run, "/cycles/acceleration_amplitude")
+    n_h, h = cycle_series(run, CYCLE_PATHS["settlement"])
+    n_z, z = cycle_series(run, CYCLE_PATHS["permanent_contacts"])
+    _, acc = cycle_series(run, CYCLE_PATHS["peak_acceleration"])
+    _, harmonic = cycle_series(run, CYCLE_PATHS["acceleration_amplitude"])
     out["n_cycles"] = int(n_h.size)
 
     # Settlement law.

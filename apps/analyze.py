@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from apps.cli import UserError
+from tigrain.io.schema import CYCLE_PATHS
 
 HELP = "fit settlement laws and causality on recordings"
 
@@ -132,7 +133,7 @@ def summarize(run, lags: int | None, n_min: float, alpha: float) -> tuple[dict[s
     fit = None
     s.update(se_A=None, se_A_hac=None, hac_lags=None, fit_first_cycle=None, fit_last_cycle=None)
     if s.get("law_error") is None:
-        n, h = cycle_series(run, "/cycles/settlement")
+        n, h = cycle_series(run, CYCLE_PATHS["settlement"])
         try:
             fit = fit_log_law(n, h, n_min=n_min)
         except ValueError:

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from apps.cli import UserError
+from tigrain.io.schema import PATH_POSE
 
 HELP = "draw a recording's frames off-screen, as PNGs or a video"
 
@@ -258,7 +259,7 @@ def render(run_path: Path, output: Path, *, fps: float = 30.0, every: int = 1, w
         raise UserError(str(exc)) from exc
     except RecordingReadError as exc:
         raise UserError(str(exc)) from exc
-    if "/grains/pose" not in run.entities():
+    if PATH_POSE not in run.entities():
         raise UserError(f"recording '{run_path}' has no grain frames (/grains/pose) to draw")
     try:
         run.geometry()

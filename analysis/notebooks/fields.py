@@ -36,6 +36,7 @@ from analysis.fields import field_maps, residual_displacement
 from analysis.notebook import figures_dir, recording_paths, smoke
 from analysis.io import load_run
 from analysis.summary import cycle_series
+from tigrain.io.schema import CYCLE_PATHS
 
 SMOKE = smoke()
 RUNS = os.environ.get("TIGRAIN_RUNS", "runs")
@@ -54,7 +55,7 @@ runs = [load_run(p) for p in paths]
 
 def preference(run):
     partial = abs(float(run.scene.get("sleeper.width_fraction") or 0.0) - 0.5) < 1e-9
-    return (partial, cycle_series(run, "/cycles/settlement")[0].size)
+    return (partial, cycle_series(run, CYCLE_PATHS["settlement"])[0].size)
 
 
 run = max(runs, key=preference)

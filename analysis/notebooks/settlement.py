@@ -33,6 +33,7 @@ from analysis.notebook import figures_dir, recording_paths, smoke
 from analysis.io import load_run
 from analysis.settlement import compare_laws
 from analysis.summary import cycle_series
+from tigrain.io.schema import CYCLE_PATHS
 
 SMOKE = smoke()
 RUNS = os.environ.get("TIGRAIN_RUNS", "runs")
@@ -58,7 +59,7 @@ print(f"{len(runs)} run(s); figures to {FIGURES}")
 # %%
 LAWS = ("log", "power", "shenton") if SMOKE else ("log", "power", "power_offset", "shenton")
 for run in runs:
-    n, h = cycle_series(run, "/cycles/settlement")
+    n, h = cycle_series(run, CYCLE_PATHS["settlement"])
     print(f"{figures.run_label(run)}: {n.size} cycles")
     try:
         ranked = compare_laws(n, h, n_min=N_MIN, laws=LAWS)

@@ -43,6 +43,9 @@ PATH_POSE = "/grains/pose"
 PATH_OPENINGS = "/contacts/openings"
 PATH_LOG = "/log"
 PATH_FIELDS = "/fields"
+#: The parents of the contact-count series and of the per-cycle values.
+PATH_CONTACT_SERIES = "/contacts"
+PATH_CYCLES = "/cycles"
 #: Entities whose data is float32 drawing only (the reader reads them on demand).
 DRAWN_PATHS = (PATH_GRAINS, PATH_CONTACTS)
 

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import rerun.blueprint as rrb
 
-from .schema import (APPLICATION_ID, PATH_FIELDS, PATH_LOG, PATH_OPENINGS, PATH_SCENE,
-                     PATH_STATUS, TIMELINE_TIME)
+from .schema import (APPLICATION_ID, PATH_CONTACT_SERIES, PATH_CYCLES, PATH_FIELDS, PATH_LOG,
+                     PATH_OPENINGS, PATH_SCENE, PATH_STATUS, SAMPLE_PATHS, TIMELINE_TIME)
 
 __all__ = ["COLOR_WALL", "COLOR_SYMMETRY", "COLOR_SLEEPER", "COLOR_CONTACT", "COLOR_GRAIN",
            "COLOR_OPEN_GRAIN", "COLOR_OPEN_BOUNDARY", "colormap_viridis",
@@ -107,15 +107,15 @@ def make_blueprint() -> rrb.Blueprint:
     )
     left = rrb.Vertical(layer, text_tabs, row_shares=[3, 1])
     plots = rrb.Vertical(
-        rrb.TimeSeriesView(name="Settlement h [m]", origin="/sleeper/settlement"),
-        rrb.TimeSeriesView(name="Force F [N]", origin="/sleeper/force"),
-        rrb.TimeSeriesView(name="Acceleration [m/s2]", origin="/sleeper/acceleration"),
+        rrb.TimeSeriesView(name="Settlement h [m]", origin=SAMPLE_PATHS["settlement"]),
+        rrb.TimeSeriesView(name="Force F [N]", origin=SAMPLE_PATHS["force"]),
+        rrb.TimeSeriesView(name="Acceleration [m/s2]", origin=SAMPLE_PATHS["sleeper_a"]),
         rrb.TimeSeriesView(
             name="Contacts",
-            origin="/contacts",
+            origin=PATH_CONTACT_SERIES,
             contents=["+ /contacts/count", "+ /contacts/permanent", "+ /contacts/boundary_count"],
         ),
-        rrb.TimeSeriesView(name="Per cycle (timeline: cycle)", origin="/cycles"),
+        rrb.TimeSeriesView(name="Per cycle (timeline: cycle)", origin=PATH_CYCLES),
     )
     return rrb.Blueprint(
         rrb.Horizontal(left, plots, column_shares=[3, 2]),
