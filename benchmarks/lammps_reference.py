@@ -3,11 +3,11 @@
     python -m benchmarks.lammps_reference --lmp PATH/TO/lmp [--rounds 6] [--steps 20000]
         [--lammps-steps N] [--lmp-env NAME=VALUE ...] [--out DIR] [--together]
 
-The 3.4 M grain-steps/s target of ``settled-175`` is "about 3x what LAMMPS's polygon style
-does on the same scene" (``shared/design/platform.md``: 1.1 M). This machine's speed moves
-by 2x from hour to hour, so a rate measured today is compared here with LAMMPS measured in
-the same minutes, alternately, one process at a time: the ratio of the two does not
-depend on the hour.
+tigrain's speed on ``settled-175`` is measured against LAMMPS's polygon style on the same
+scene. This machine's speed moves by 2x from hour to hour, so a rate measured today is
+compared here with LAMMPS measured in the same minutes, alternately, one process at a
+time (or both at once on the two cores, ``--together``): the ratio of the two does not
+depend on the hour (docs/performance.md, "Against LAMMPS, run together").
 
 The scene given to LAMMPS (``pair_style body/rounded/polygon``, ``fix nve/body``,
 ``fix wall/body/polygon``) is the bench's cached ``settled-175`` bed of
