@@ -52,7 +52,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=20000, help="steps per timed segment")
     p.add_argument("--repeats", type=int, default=5, help="timed segments per figure")
     p.add_argument("--dt", type=float, default=1.0e-6, help="time step, s")
-    p.add_argument("--scene", default=str(ROOT / "assets" / "scenes" / "partial.toml"))
+    p.add_argument("--scene", default=str(ROOT / "assets" / "scenes" / "partial.toml"),
+                   metavar="SCENE.toml",
+                   help="the scene whose settled bed the settled-175, loaded-175 and scale "
+                        "cases time (default assets/scenes/partial.toml)")
     p.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="KEY=VALUE", help="scene override (repeatable)")
     p.add_argument("--workers", type=int, action="append",

@@ -60,8 +60,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from tigrain.errors import TigrainError
-    from tigrain.run import resume_run, run_scene
-    from tigrain.scene import load_scene
+    from tigrain.scene import load_scene  # (no Taichi: a bad input is refused before it starts)
 
     if args.resume is not None:
         given = [name for name, on in (("a scene file", args.scene is not None),
@@ -73,6 +72,8 @@ def main(args: argparse.Namespace) -> int:
         if given:
             raise UserError(f"--resume takes the scene, output and cycles from the checkpoint; "
                             f"drop {', '.join(given)}")
+        from tigrain.run import resume_run
+
         try:
             result = resume_run(args.resume, progress=not args.no_progress, spawn=args.spawn,
                                 connect=args.connect)
@@ -98,13 +99,49 @@ def main(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise UserError(f"cannot write recording '{out}': cannot create folder "
                             f"'{out.parent}' ({exc.strerror or exc})") from None
+    if out is not None:
+        from tigrain.io.rrd import check_output_path
+
+        try:
+            check_output_path(out)
+        except TigrainError as exc:
+            raise UserError(str(exc)) from None
+    if scene.load.cycles == 0:
+        print("tigrain run: load.cycles = 0: the set-up only (deposition"
+              + (", sleeper placement and static load" if scene.sleeper.enabled else "")
+              + "), no load cycle", file=sys.stderr)
+    from tigrain.run import run_scene
+
     try:
         result = run_scene(scene, out, progress=not args.no_progress, spawn=args.spawn,
                            connect=args.connect, setups=args.setups)
     except TigrainError as exc:
         raise UserError(str(exc)) from None
+    except KeyboardInterrupt:
+        _say_how_to_resume(out)
+        raise
     print_summary(result)
     return 0
+
+
+def _say_how_to_resume(out: Path | None) -> None:
+    """After an interrupt: where the run stopped and the command that continues it."""
+    if out is None:
+        print("tigrain run: interrupted (nothing was recorded)", file=sys.stderr)
+        return
+    from tigrain.protocol.checkpoint import read_extra
+    from tigrain.run import checkpoint_path
+
+    ckpt = checkpoint_path(out)
+    try:
+        cycle = int(read_extra(ckpt)[0]["cycles_done"])
+    except Exception:  # noqa: BLE001 - no checkpoint, or none that reads
+        print(f"tigrain run: interrupted before the first checkpoint; '{out}' keeps what was "
+              "written and says why it stopped; run the same command again to start over",
+              file=sys.stderr)
+        return
+    print(f"tigrain run: interrupted; the last checkpoint holds cycle {cycle} ({ckpt}); "
+          f"continue with: tigrain run --resume {out}", file=sys.stderr)
 
 
 def print_summary(result) -> None:

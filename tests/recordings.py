@@ -21,9 +21,9 @@ from tigrain.locks import locked
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = "assets/scenes/quick.toml"
 
-#: 5 cycles as in the scene, partially confined (width fraction 0.5): too short for the
-#: Granger tests (l = 1 needs 7 cycles), so the summaries must say why they are missing.
-SHORT = ("short", ())
+#: 5 cycles, partially confined (width fraction 0.5): too short for the joint Granger
+#: reading (l = 1 needs 8 cycles), so the summaries must say why it is missing.
+SHORT = ("short", ("--cycles", "5"))
 
 #: 8 cycles at one of the paper's Table 1 cases (20 Hz, dF = 0.5 kN), fully confined.
 #: Seed 8: with the scene's seed 7 this 40-grain bed under 600 N keeps creeping (6.3 mm/s

@@ -31,6 +31,7 @@ from recordings import bare_recording
 from test_determinism import (CHECKPOINT_EVERY, CYCLES, ROOT, SCENE, SCENE_ARGS,
                               assert_same_data, check_ok, child_env, command, finish,
                               reference, reference_setups, start_run)
+from tigrain.protocol.checkpoint import read_extra
 
 #: Exit status and recorded stop reason of a run stopped by each signal.
 STOPS = {
@@ -145,6 +146,10 @@ def kill_resumed_after_its_next_checkpoint(out: Path) -> int | None:
             proc.wait()
 
 
+#: what each stopped run printed on stderr (the ``stopped`` fixture's runs)
+STDERR: dict[int, str] = {}
+
+
 @pytest.fixture(scope="module")
 def stopped(tmp_path_factory) -> dict[int, Path]:
     """Runs stopped by SIGINT, SIGTERM and SIGKILL during loading (run at the same time);
@@ -155,6 +160,7 @@ def stopped(tmp_path_factory) -> dict[int, Path]:
     results = stop_during_loading(runs, seed=7, setups=setups)
     for sig, done in results.items():
         assert done.returncode == STOPS[sig][0], (signal.Signals(sig).name, done.stderr[-2000:])
+        STDERR[sig] = done.stderr
     for out in runs.values():  # each took the reference run's set-up
         assert any(e.text.startswith("set-up shared") for e in load_run(out).log()), out
     return runs
@@ -209,6 +215,10 @@ def test_signal_closes_with_its_reason(sig, stopped, tmp_path_factory):
     assert not stopped_run.ok and not stopped_run.truncated
     assert_prefix_of(stopped_run, full)
     assert checkpoint_of(stopped[sig]).exists()  # kept for --resume
+    if sig == signal.SIGINT:  # Ctrl-C says where the run stopped and how to go on
+        cycle = read_extra(checkpoint_of(stopped[sig]))[0]["cycles_done"]
+        assert (f"the last checkpoint holds cycle {cycle}" in STDERR[sig]
+                and f"continue with: tigrain run --resume {stopped[sig]}" in STDERR[sig])
 
 
 def test_sigterm_stopped_run_resumes_to_the_uninterrupted_result(stopped, tmp_path_factory,

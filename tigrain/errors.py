@@ -8,11 +8,13 @@ class TigrainError(Exception):
 
 
 class SceneError(TigrainError, ValueError):
-    """A scene file or override is invalid: names the key, the value and what is allowed."""
+    """A scene file or override is invalid: names the key, the value and what is allowed
+    (``message`` replaces that sentence where the fault is not a key's value: a missing
+    file, an override without ``=``)."""
 
-    def __init__(self, key: str, value: object, allowed: str):
+    def __init__(self, key: str, value: object, allowed: str, message: str | None = None):
         self.key, self.value, self.allowed = key, value, allowed
-        super().__init__(f"scene key '{key}' = {value!r}: {allowed}")
+        super().__init__(message or f"scene key '{key}' = {value!r}: {allowed}")
 
 
 class SimulationError(TigrainError, RuntimeError):

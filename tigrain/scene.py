@@ -396,7 +396,9 @@ def scene_from_dict(data: dict) -> Scene:
 def parse_override(text: str) -> tuple[str, Any]:
     """'load.dF=1000' -> ('load.dF', 1000). Values are TOML; bare words become strings."""
     if "=" not in text:
-        raise SceneError(text, None, "an override is written key=value, e.g. load.dF=1000")
+        raise SceneError(text, None, "an override is written key=value, e.g. load.dF=1000",
+                         message=f"override '{text}' has no '=': write it key=value, e.g. "
+                                 f"{text.strip() or 'load.dF'}=1000")
     key, raw = text.split("=", 1)
     key, raw = key.strip(), raw.strip()
     try:
@@ -433,13 +435,16 @@ def load_scene(path: str | Path | None = None, overrides: list[str] | dict | Non
     if path is not None:
         path = Path(path)
         if not path.is_file():
-            raise SceneError("<file>", str(path), "scene file not found")
+            raise SceneError("<file>", str(path), "scene file not found",
+                             message=f"scene file '{path}' not found")
         try:
             data = tomllib.loads(path.read_text())
         except tomllib.TOMLDecodeError as exc:
-            raise SceneError("<file>", str(path), f"is not valid TOML: {exc}") from None
+            raise SceneError("<file>", str(path), f"is not valid TOML: {exc}",
+                             message=f"scene file '{path}' is not valid TOML: {exc}") from None
         except UnicodeDecodeError:
-            raise SceneError("<file>", str(path), "is not a UTF-8 text file") from None
+            raise SceneError("<file>", str(path), "is not a UTF-8 text file",
+                             message=f"scene file '{path}' is not a UTF-8 text file") from None
         data.setdefault("name", path.stem)
     if overrides:
         data = apply_overrides(data, overrides)
