@@ -84,6 +84,13 @@ MM = 1e3  # m -> mm
 # ---------------------------------------------------------------------------------------------
 
 
+#: Colour-bar labels of the maps, in words with their unit.
+FIELD_LABELS = {
+    "coordination": "coordination: contacts per grain",
+    "solid_fraction": "solid fraction: grains' area / cell area",
+}
+
+
 def _figure(width: float, height: float) -> Figure:
     return Figure(figsize=(width, height), layout="constrained")
 
@@ -198,19 +205,23 @@ def plot_permanent_contacts(run, max_cycles: float | None = None) -> Figure:
     f = _frequency(run) or 1.0
     fig = _figure(9, 5.5)
     ax_h, ax_z = fig.subplots(2, 1, sharex=True)
-    for ax, series, cycles, scale, ylabel in (
-        (ax_h, SAMPLE_PATHS["settlement"], CYCLE_PATHS["settlement"], MM, "settlement h (mm)"),
-        (ax_z, SAMPLE_PATHS["permanent"], CYCLE_PATHS["permanent_contacts"], 1.0, "permanent contacts z"),
+    for ax, series, cycles, scale, ylabel, name in (
+        (ax_h, SAMPLE_PATHS["settlement"], CYCLE_PATHS["settlement"], MM, "settlement h (mm)",
+         "h"),
+        (ax_z, SAMPLE_PATHS["permanent"], CYCLE_PATHS["permanent_contacts"], 1.0,
+         "permanent contacts z", "z"),
     ):
         t, x = _time_series(run, series)
         keep = t >= 0
         if max_cycles is not None:
             keep &= t * f <= max_cycles
-        ax.plot(t[keep] * f, x[keep] * scale, lw=0.6, color="0.6", label=f"{series} (raw)")
+        ax.plot(t[keep] * f, x[keep] * scale, lw=0.6, color="0.6",
+                label=f"{name}(t), every sample")
         n, xn = cycle_series(run, cycles)
         if max_cycles is not None:
             xn, n = xn[n <= max_cycles], n[n <= max_cycles]
-        ax.plot(n - 0.5, xn * scale, "o-", ms=3, lw=1, color="C3", label=f"{cycles} (cycle average)")
+        ax.plot(n - 0.5, xn * scale, "o-", ms=3, lw=1, color="C3",
+                label=f"{name}(n), the average over cycle n")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best")
@@ -425,7 +436,7 @@ def plot_field_maps(run, maps: Mapping[str, Field] | None = None, source: str | 
         x0, x1, y0, y1 = (float(e) * MM for e in field.extent)
         im = ax.imshow(values, origin="lower", extent=(x0, x1, y0, y1), cmap=cmap,
                        interpolation="nearest", aspect="equal")
-        fig.colorbar(im, ax=ax, shrink=0.85, label=field.unit or kind)
+        fig.colorbar(im, ax=ax, shrink=0.85, label=FIELD_LABELS.get(kind, field.unit or kind))
         _draw_container(ax, run)
         ax.set_xlim(min(x0, 0) - 1, x1 + 1)
         ax.set_ylim(min(y0, 0) - 1, max(y1, ax.get_ylim()[1]))

@@ -72,7 +72,9 @@ def frame_title(name: str, t: float, frequency: float | None, settlement: float 
     if t < 0:
         parts.append("before loading")
     elif frequency is not None:
-        parts.append(f"cycle {int(math.floor(t * frequency)) + 1}")
+        # a frame at the end of cycle n (t = n / f) belongs to cycle n; t = 0 is the start
+        n = math.ceil(round(t * frequency, 9))
+        parts.append(f"cycle {n}" if n >= 1 else "load starts")
     if settlement is not None and np.isfinite(settlement):
         parts.append(f"h = {settlement * 1e3:.3f} mm")
     return "   ".join(parts)

@@ -134,5 +134,8 @@ def test_titles_and_frame_selection():
     assert load_frequency({}) is None
     assert frame_title("x", -0.01, 30.0, None) == "x   t = -0.0100 s   before loading"
     assert frame_title("", 0.05, 30.0, 1.5e-4) == "t = +0.0500 s   cycle 2   h = 0.150 mm"
+    # a frame at the end of the fifth and last cycle is in cycle 5, not 6; t = 0 starts it
+    assert "cycle 5" in frame_title("", 5 / 30.0, 30.0, None)
+    assert "load starts" in frame_title("", 0.0, 30.0, None)
     np.testing.assert_array_equal(frame_indices(10, 3, None), [0, 3, 6, 9])
     np.testing.assert_array_equal(frame_indices(10, 1, 2), [0, 1])
