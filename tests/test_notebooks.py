@@ -61,6 +61,34 @@ def test_notebook_runs_in_smoke_mode_and_writes_its_figures(name, runs_folder, t
         assert set(ns["maps"]) == {"coordination", "solid_fraction"}
 
 
+def test_notebook_executes_as_a_notebook_through_a_kernel(runs_folder, tmp_path):
+    """``jupytext --to notebook --execute`` on the settlement notebook, as the README says:
+    a real Jupyter kernel runs its cells, the notebook gets their outputs and the figures
+    are written."""
+    import json
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    src = tmp_path / "settlement.py"
+    shutil.copyfile(NOTEBOOKS / "settlement.py", src)
+    env = dict(os.environ, TIGRAIN_RUNS=str(runs_folder), TIGRAIN_SMOKE="1",
+               TIGRAIN_FIGURES=str(tmp_path / "figures"), MPLBACKEND="Agg",
+               OPENBLAS_NUM_THREADS="1",
+               PATH=os.pathsep.join([str(Path(sys.executable).parent), os.environ["PATH"]]))
+    done = subprocess.run([sys.executable, "-m", "jupytext", "--to", "notebook", "--execute",
+                           str(src)], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    nb = json.loads((tmp_path / "settlement.ipynb").read_text())
+    code = [c for c in nb["cells"] if c["cell_type"] == "code"]
+    assert code and all(c.get("execution_count") for c in code)
+    assert any(o.get("output_type") == "stream" for c in code for o in c.get("outputs", []))
+    for fig in FIGURES["settlement"]:
+        assert (tmp_path / "figures" / fig).read_bytes()[:4] == b"\x89PNG", fig
+
+
 def test_notebook_without_recordings_says_so(tmp_path, monkeypatch):
     with pytest.raises(FileNotFoundError, match="no recordings in TIGRAIN_RUNS"):
         _execute("settlement", tmp_path / "empty", tmp_path, monkeypatch)
