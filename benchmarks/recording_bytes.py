@@ -1,0 +1,93 @@
+"""Where a recording's bytes go: each entity's chunks, as stored and uncompressed.
+
+    python -m benchmarks.recording_bytes RUN.rrd [--top 12]
+
+Every chunk of the recording is read back (Rerun's ``RrdReader``), written again as one Arrow
+IPC stream (its uncompressed size) and compressed with LZ4 (about what the file stores:
+Rerun compresses each message with LZ4). The entities are grouped as the recording
+contract groups them (``docs/recording.md``): the drawn frames (``/world/**``), the exact
+poses (``/grains/pose``), the contact openings, the scalar series on ``time`` and on
+``cycle``, the set-up's series, the fields, and the rest (scene, properties, blueprint,
+log). Per group: chunks, rows, bytes uncompressed and after LZ4, and its share of the
+file, with the cycles the recording holds to give bytes per cycle.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import warnings
+from collections import Counter
+from pathlib import Path
+
+import pyarrow as pa
+import rerun as rr
+
+from tigrain.io.schema import PATH_FIELDS, PATH_OPENINGS, PATH_POSE
+
+
+def group_of(entity: str) -> str:
+    if entity.startswith("/world"):
+        return "frames: drawn (/world/**)"
+    if entity == PATH_POSE:
+        return "frames: exact poses (/grains/pose)"
+    if entity == PATH_OPENINGS:
+        return "contact openings"
+    if entity.startswith("/cycles"):
+        return "series on cycle (/cycles/**)"
+    if entity.startswith("/setup"):
+        return "set-up series (/setup/**)"
+    if entity.startswith(PATH_FIELDS):
+        return "fields (/fields/**)"
+    if entity.startswith(("/sleeper", "/contacts", "/energy", "/grains")):
+        return "series on time"
+    return "scene, properties, blueprint, log"
+
+
+def budget(path: Path) -> tuple[dict, int]:
+    """Per group: [chunks, rows, uncompressed bytes, LZ4 bytes]; and the cycles recorded."""
+    codec = pa.Codec("lz4")
+    out: dict[str, list[int]] = {}
+    cycles = 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reader = rr.chunk.RrdReader(path)
+        for store in reader.recordings():
+            for chunk in reader.stream(store=store):
+                batch = chunk.to_record_batch()
+                sink = pa.BufferOutputStream()
+                with pa.ipc.new_stream(sink, batch.schema) as w:
+                    w.write_batch(batch)
+                buf = sink.getvalue()
+                g = out.setdefault(group_of(chunk.entity_path), [0, 0, 0, 0])
+                g[0] += 1
+                g[1] += batch.num_rows
+                g[2] += buf.size
+                g[3] += len(codec.compress(buf))
+                if chunk.entity_path == "/cycles/settlement" and "cycle" in batch.schema.names:
+                    cycles = max([cycles, *batch.column("cycle").to_pylist()])
+    return out, cycles
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("run", type=Path)
+    args = p.parse_args(argv)
+    groups, cycles = budget(args.run)
+    size = os.path.getsize(args.run)
+    total = sum(g[3] for g in groups.values())
+    print(f"{args.run}: {size / 1e6:.1f} MB, {cycles} cycles"
+          + (f", {size / cycles / 1e3:.0f} kB a cycle" if cycles else ""))
+    print("| part | chunks | rows | uncompressed MB | LZ4 MB | share of the LZ4 total |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for name, (n, rows, raw, lz4) in sorted(groups.items(), key=lambda kv: -kv[1][3]):
+        print(f"| {name} | {n} | {rows} | {raw / 1e6:.2f} | {lz4 / 1e6:.2f} | "
+              f"{100 * lz4 / total:.1f} % |")
+    print(f"| all | {sum(g[0] for g in groups.values())} | {sum(g[1] for g in groups.values())} "
+          f"| {sum(g[2] for g in groups.values()) / 1e6:.2f} | {total / 1e6:.2f} | "
+          f"(the file: {size / 1e6:.2f} MB, Rerun's framing and schemas included) |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
