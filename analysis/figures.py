@@ -177,8 +177,9 @@ def plot_settlement(runs, n_min: float = 1, fits: Sequence[LawFit | None] | None
                     label=label if reason is None else f"{label}: no fit ({reason})")
         if fit is not None:
             nn = np.linspace(max(float(fit.n.min()), 1.0), float(fit.n.max()), 200)
-            text = (f"A = {fit.A * MM:.4g} mm, B = {fit.B * MM:.4g} \u00b1 "
-                    f"{fit.se_B_hac * MM:.2g} mm (HAC), r\u00b2 = {fit.r2:.3f}")
+            text = (f"A = {fit.A * MM:.4g} \u00b1 {fit.se_A_hac * MM:.2g} mm, "
+                    f"B = {fit.B * MM:.4g} \u00b1 {fit.se_B_hac * MM:.2g} mm (HAC), "
+                    f"r\u00b2 = {fit.r2:.3f}")
             for ax, x in ((ax_n, nn), (ax_ln, np.log(nn))):
                 ax.plot(x, fit.predict(nn) * MM, "--", color=color, lw=1.2,
                         label=text if ax is ax_n else None)
@@ -332,7 +333,7 @@ def plot_B_acceleration(summaries: Sequence[Mapping[str, Any]], acc_key: str = "
                         steps: Mapping[Any, StepFit | str] | None = None) -> Figure:
     """Paper figure ``ouv_B_Acc``: settlement speed ``B`` (mm) against acceleration (g).
 
-    ``summaries`` are :func:`analysis.summary.summarize_run` dicts (``B``, ``se_B_hac`` in m,
+    ``summaries`` are :func:`analysis.summary.summarize_run` dicts (``B_m``, ``se_B_hac_m`` in m,
     the acceleration under ``acc_key``: ``acc_harmonic_g`` by default, the median over
     cycles of the load-frequency amplitude of the sleeper's acceleration). Runs are grouped by ``group_key`` (the sleeper width fraction:
     0.5 partially, 1.0 fully confined); error bars are the Newey-West errors of ``B``. With
@@ -351,8 +352,8 @@ def plot_B_acceleration(summaries: Sequence[Mapping[str, Any]], acc_key: str = "
     for k, (key, group) in enumerate(_groups(usable, group_key).items()):
         color = f"C{k % 10}"
         acc = np.array([s[acc_key] for s in group], dtype=float)
-        B = np.array([s["B"] for s in group], dtype=float) * MM
-        se = np.array([s.get("se_B_hac") if s.get("se_B_hac") is not None else np.nan
+        B = np.array([s["B_m"] for s in group], dtype=float) * MM
+        se = np.array([s.get("se_B_hac_m") if s.get("se_B_hac_m") is not None else np.nan
                        for s in group], dtype=float) * MM
         fit = fits.get(key)
         label = f"{group_label(key)}: {len(group)} run(s)"

@@ -107,11 +107,15 @@ def summarize_run(
     Returns
     -------
     dict
+        Keys name their unit as a suffix: SI values (``_m``, ``_N``, ``_hz``), ``_g`` in
+        units of g, ``_percent``; keys without one are counts, cycle numbers, flags, texts
+        or dimensionless.
         ``path``, ``stop_reason``; the scene values of :data:`SCENE_KEYS` (``frequency_hz``,
         ``dF_N``, ``F0_N``, ``grains_count``, ``width_fraction``, ``cycles_planned``);
         ``n_cycles`` (cycles of ``h``);
-        log law: ``A`` (m), ``B`` (m per e-fold of cycles), ``se_B``, ``se_B_hac`` (m),
-        ``r2``, ``n_min``, ``n_used``, ``law_error`` (why the fit failed, else None);
+        log law: ``A_m`` (m), ``B_m`` (m per e-fold of cycles), ``se_B_m`` (classical) and
+        ``se_B_hac_m`` (Newey-West) standard errors of ``B`` (m), ``r2``, ``n_min`` (first
+        cycle of the fit window), ``n_used``, ``law_error`` (why the fit failed, else None);
         ``acc_harmonic_g``: median over the cycles of the sleeper's acceleration amplitude
         at the load frequency, g (the acceleration of the figures and fits);
         ``acc_max_g``, ``acc_median_g``: maximum and median over the cycles of the peak
@@ -148,10 +152,11 @@ def summarize_run(
     out["n_cycles"] = int(n_h.size)
 
     # Settlement law.
-    law = dict(A=None, B=None, se_B=None, se_B_hac=None, r2=None, n_used=None, law_error=None)
+    law = dict(A_m=None, B_m=None, se_B_m=None, se_B_hac_m=None, r2=None, n_used=None,
+               law_error=None)
     try:
         fit = fit_log_law(n_h, h, n_min=n_min)
-        law.update(A=fit.A, B=fit.B, se_B=fit.se_B, se_B_hac=fit.se_B_hac, r2=fit.r2,
+        law.update(A_m=fit.A, B_m=fit.B, se_B_m=fit.se_B, se_B_hac_m=fit.se_B_hac, r2=fit.r2,
                    n_used=fit.n_used)
     except ValueError as exc:
         law["law_error"] = str(exc)

@@ -96,8 +96,8 @@ def table_rows(summaries: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
     Parameters
     ----------
     summaries : iterable of dict
-        Outputs of :func:`analysis.summary.summarize_run` (``dF_N`` in N, ``B`` and
-        ``se_B_hac`` in m; missing keys read as None).
+        Outputs of :func:`analysis.summary.summarize_run` (``dF_N`` in N, ``B_m`` and
+        ``se_B_hac_m`` in m; missing keys read as None).
 
     Returns
     -------
@@ -111,8 +111,8 @@ def table_rows(summaries: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
             "frequency_hz": s.get("frequency_hz"),
             "dF_kN": dF_kN,
             "paper_chi2": _paper_value(s.get("frequency_hz"), dF_kN),
-            "B_mm": _scaled(s.get("B"), 1e3),
-            "se_B_hac_mm": _scaled(s.get("se_B_hac"), 1e3),
+            "B_mm": _scaled(s.get("B_m"), 1e3),
+            "se_B_hac_mm": _scaled(s.get("se_B_hac_m"), 1e3),
         }
         for col in COLUMNS:
             row.setdefault(col.key, s.get(col.key))

@@ -517,10 +517,10 @@ def _groups(summaries: Sequence[Mapping[str, Any]], group_key: str | None) -> di
 
 
 def _usable(summaries, acc_key: str) -> list[Mapping[str, Any]]:
-    """The summaries with a finite ``B`` and a finite acceleration under ``acc_key``."""
+    """The summaries with a finite ``B_m`` and a finite acceleration under ``acc_key``."""
     return [s for s in summaries
-            if s.get("B") is not None and s.get(acc_key) is not None
-            and np.isfinite(s["B"]) and np.isfinite(s[acc_key])]
+            if s.get("B_m") is not None and s.get(acc_key) is not None
+            and np.isfinite(s["B_m"]) and np.isfinite(s[acc_key])]
 
 
 def transition_fits(summaries: Sequence[Mapping[str, Any]], acc_key: str = "acc_harmonic_g",
@@ -532,7 +532,7 @@ def transition_fits(summaries: Sequence[Mapping[str, Any]], acc_key: str = "acc_
 
     Returns ``{group value: fit}``, or the reason (a string) for a group where the fit
     cannot run (fewer than ``min_runs`` runs, or too few distinct accelerations).
-    ``weighted=True`` weighs runs by ``1 / se_B_hac^2`` (relative weights); the default
+    ``weighted=True`` weighs runs by ``1 / se_B_hac_m^2`` (relative weights); the default
     weighs them equally, as the scatter between runs is usually larger than each run's own
     error.
     """
@@ -545,10 +545,10 @@ def transition_fits(summaries: Sequence[Mapping[str, Any]], acc_key: str = "acc_
             out[key] = f"{len(group)} run(s) with a log-law fit, the {model} needs {min_runs}"
             continue
         acc = np.array([s[acc_key] for s in group], dtype=float)
-        B = np.array([s["B"] for s in group], dtype=float)
+        B = np.array([s["B_m"] for s in group], dtype=float)
         kwargs = {}
         if weighted:
-            se = np.array([s.get("se_B_hac") or np.nan for s in group], dtype=float)
+            se = np.array([s.get("se_B_hac_m") or np.nan for s in group], dtype=float)
             if np.all(np.isfinite(se) & (se > 0)):
                 kwargs["se_B"] = se
         try:

@@ -120,7 +120,7 @@ def _load(path: Path):
 def summarize(run, lags: int | None, n_min: float, alpha: float) -> tuple[dict[str, Any], Any]:
     """The run's summary (``analysis.summary.summarize_run`` plus extras) and its log-law fit.
 
-    Extras: ``name``; ``se_A``, ``se_A_hac``, ``hac_lags``,
+    Extras: ``name``; ``se_A_m``, ``se_A_hac_m`` (m), ``hac_lags``,
     ``fit_first_cycle``, ``fit_last_cycle`` of the log-law fit (None without a fit).
     """
     from analysis.settlement import fit_log_law
@@ -131,7 +131,8 @@ def summarize(run, lags: int | None, n_min: float, alpha: float) -> tuple[dict[s
     if s["n_cycles"] == 0:
         s["law_error"] = s["granger_error"] = "no loading cycle recorded (/cycles/settlement missing or empty)"
     fit = None
-    s.update(se_A=None, se_A_hac=None, hac_lags=None, fit_first_cycle=None, fit_last_cycle=None)
+    s.update(se_A_m=None, se_A_hac_m=None, hac_lags=None, fit_first_cycle=None,
+             fit_last_cycle=None)
     if s.get("law_error") is None:
         n, h = cycle_series(run, CYCLE_PATHS["settlement"])
         try:
@@ -139,7 +140,7 @@ def summarize(run, lags: int | None, n_min: float, alpha: float) -> tuple[dict[s
         except ValueError:
             fit = None
         if fit is not None:
-            s.update(se_A=fit.se_A, se_A_hac=fit.se_A_hac, hac_lags=fit.hac_lags,
+            s.update(se_A_m=fit.se_A, se_A_hac_m=fit.se_A_hac, hac_lags=fit.hac_lags,
                      fit_first_cycle=int(fit.n.min()), fit_last_cycle=int(fit.n.max()))
     return s, fit
 
@@ -171,9 +172,11 @@ def format_run(s: dict[str, Any], run) -> str:
     else:
         lines.append(f"   log law       h = A + B ln n over cycles {s['fit_first_cycle']}..{s['fit_last_cycle']} "
                      f"({s['n_used']} points, n >= {s['n_min']:g}); Newey-West lag {s['hac_lags']}")
-        for name in ("A", "B"):
-            lines.append(f"                 {name} = {_g(s[name], '.4g', 1e3)} mm   se {_g(s['se_' + name], '.2g', 1e3)} mm "
-                         f"(classical), {_g(s['se_' + name + '_hac'], '.2g', 1e3)} mm (HAC)")
+        for name, value, se, se_hac in (("A", "A_m", "se_A_m", "se_A_hac_m"),
+                                        ("B", "B_m", "se_B_m", "se_B_hac_m")):
+            lines.append(f"                 {name} = {_g(s[value], '.4g', 1e3)} mm   se "
+                         f"{_g(s[se], '.2g', 1e3)} mm (classical), "
+                         f"{_g(s[se_hac], '.2g', 1e3)} mm (HAC)")
         lines.append(f"                 r2 = {_g(s['r2'], '.3f')}")
 
     lines.append(f"   acceleration  load-frequency amplitude: median {_g(s['acc_harmonic_g'], '.3g', unit=' g')}; "
@@ -253,8 +256,9 @@ def _format_transition(key, fit, acc_label: str) -> str:
 
 
 def _transition_rows(hinge: dict, steps: dict, acc_key: str) -> list[dict[str, Any]]:
-    """One row a confinement group and model (B in m, accelerations in g); a group whose
-    fit could not run keeps its row with the reason."""
+    """One row a confinement group and model; a group whose fit could not run keeps its row
+    with the reason. Columns carry their unit: ``_m`` (B, m), ``_m_per_g`` (slopes dB/da),
+    ``_m2`` (the residual sum of squares, equal weights), ``_g`` (accelerations, g)."""
     from analysis.transition import StepFit, TransitionFit
 
     rows = []
@@ -265,17 +269,19 @@ def _transition_rows(hinge: dict, steps: dict, acc_key: str) -> list[dict[str, A
                 row.update(acc_c_g=fit.breakpoint, interval_lo_g=fit.breakpoint_interval[0],
                            interval_hi_g=fit.breakpoint_interval[1], level=fit.level,
                            interval_at_bound=fit.interval_at_bound, n_runs=fit.acc.size,
-                           slope_below=fit.slope_below, se_slope_below=fit.se_slope_below,
-                           slope_above=fit.slope_above, se_slope_above=fit.se_slope_above,
-                           value_at_c=fit.value, wrss=fit.wrss)
+                           slope_below_m_per_g=fit.slope_below,
+                           se_slope_below_m_per_g=fit.se_slope_below,
+                           slope_above_m_per_g=fit.slope_above,
+                           se_slope_above_m_per_g=fit.se_slope_above,
+                           value_at_c_m=fit.value, wrss_m2=fit.wrss)
             elif isinstance(fit, StepFit):
                 row.update(acc_c_g=fit.threshold, interval_lo_g=fit.threshold_interval[0],
                            interval_hi_g=fit.threshold_interval[1], level=fit.level,
                            gap_lo_g=fit.gap[0], gap_hi_g=fit.gap[1], n_runs=fit.acc.size,
-                           level_below=fit.level_below, se_below=fit.se_below,
-                           n_below=fit.n_below, level_above=fit.level_above,
-                           se_above=fit.se_above, n_above=fit.n_above, r2=fit.r2,
-                           wrss=fit.wrss)
+                           level_below_m=fit.level_below, se_below_m=fit.se_below,
+                           n_below=fit.n_below, level_above_m=fit.level_above,
+                           se_above_m=fit.se_above, n_above=fit.n_above, r2=fit.r2,
+                           wrss_m2=fit.wrss)
             else:
                 row["error"] = fit
             rows.append(row)

@@ -169,9 +169,9 @@ def print_summary(result) -> None:
         if len(h) >= 3:
             try:
                 fit = fit_log_law(result.cycles, h)
-                print(f"log law          h = A + B ln N: B = {fit.B * 1e3:.4g} mm "
-                      f"(+- {fit.se_B_hac * 1e3:.2g} HAC), A = {fit.A * 1e3:.4g} mm, "
-                      f"r2 = {fit.r2:.3f}")
+                print(f"log law          h = A + B ln N: B = {fit.B * 1e3:.4g} +- "
+                      f"{fit.se_B_hac * 1e3:.2g} mm (HAC), A = {fit.A * 1e3:.4g} +- "
+                      f"{fit.se_A_hac * 1e3:.2g} mm (HAC), r2 = {fit.r2:.3f}")
             except ValueError as exc:
                 print(f"log law          not fitted: {exc}")
         import numpy as np

@@ -54,7 +54,7 @@ def row(path: Path) -> str:
         f"{f:g}", f"{dF:g}", "-" if paper is None else f"{paper:.2f}",
         f"{r['joint_F']:.2f}", yes(r["joint_reject"]),
         f"{r['directional_F']:.2f}", yes(r["directional_reject"]),
-        f"{1e3 * r['B']:.2f} ({1e3 * r['se_B_hac']:.2f})", f"{r['r2']:.2f}",
+        f"{1e3 * r['B_m']:.2f} ({1e3 * r['se_B_hac_m']:.2f})", f"{r['r2']:.2f}",
         f"{1e3 * early:.2f} / {1e3 * late:.2f}",
         f"{np.median(a):.2f} ({a.max():.2f})",
         " / ".join(f"{1e3 * at(n, h, c):.2f}" for c in (10, 100, last)),

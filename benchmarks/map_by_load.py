@@ -4,10 +4,10 @@
 
 SUMMARY.csv is ``tigrain analyze``'s table of the map's runs (``tigrain analyze DIR ... -o
 OUT`` writes ``OUT/summary.csv``). Per confinement, the median over the beds of each
-(dF, f) cell's ``B`` and acceleration, and a figure of ``B`` against the acceleration with
-the runs of one amplitude joined: whether ``B`` follows the acceleration alone, as the
-paper reads it, or the amplitude too. Its numbers: docs/results.md, "B against
-acceleration".
+(dF, f) cell's ``B`` (its column ``B_m``, m) and acceleration (``acc_harmonic_g``), and a
+figure of ``B`` against the acceleration with the runs of one amplitude joined: whether
+``B`` follows the acceleration alone, as the paper reads it, or the amplitude too. Its
+numbers: docs/results.md, "B against acceleration".
 """
 
 from __future__ import annotations
@@ -23,9 +23,9 @@ def cells(rows: list[dict]) -> dict:
     """``{(width fraction, dF N, f Hz): [(B mm, acceleration g), ...]}`` of the fitted runs."""
     out: dict = defaultdict(list)
     for r in rows:
-        if r.get("B") and r.get("acc_harmonic_g"):
+        if r.get("B_m") and r.get("acc_harmonic_g"):
             key = (float(r["width_fraction"]), float(r["dF_N"]), float(r["frequency_hz"]))
-            out[key].append((1e3 * float(r["B"]), float(r["acc_harmonic_g"])))
+            out[key].append((1e3 * float(r["B_m"]), float(r["acc_harmonic_g"])))
     return out
 
 
@@ -35,7 +35,11 @@ def main(argv=None) -> int:
     p.add_argument("--plot", type=Path, help="also draw B against acceleration by amplitude")
     args = p.parse_args(argv)
     with open(args.summary, newline="", encoding="utf-8") as fh:
-        grid = cells(list(csv.DictReader(fh)))
+        reader = csv.DictReader(fh)
+        if "B_m" not in (reader.fieldnames or []):
+            p.error(f"{args.summary} has no column B_m (m): a summary.csv of an older "
+                    "tigrain analyze? Run tigrain analyze on the runs again")
+        grid = cells(list(reader))
     widths = sorted({k[0] for k in grid})
     amplitudes = sorted({k[1] for k in grid})
     frequencies = sorted({k[2] for k in grid})

@@ -57,8 +57,8 @@ def test_summary_values():
     assert s["path"] == "runs/fake.rrd" and s["stop_reason"] == "completed"
     assert s["n_cycles"] == 1000 and s["lags"] == 10
     fit = fit_log_law(n, h)
-    assert s["B"] == pytest.approx(fit.B, rel=1e-12)
-    assert s["se_B_hac"] == pytest.approx(fit.se_B_hac, rel=1e-12)
+    assert s["B_m"] == pytest.approx(fit.B, rel=1e-12)
+    assert s["se_B_hac_m"] == pytest.approx(fit.se_B_hac, rel=1e-12)
     assert s["r2"] == pytest.approx(fit.r2, rel=1e-12) and s["law_error"] is None
     assert s["acc_max_g"] == pytest.approx(acc.max())
     assert s["acc_median_g"] == pytest.approx(np.median(acc))
@@ -77,7 +77,7 @@ def test_summary_values():
 def test_summary_options():
     run, (n, h, z, _) = fake_run(n_cycles=400)
     s = summarize_run(run, lags=3, n_min=50, alpha=0.05)
-    assert s["n_used"] == 351 and s["B"] == pytest.approx(fit_log_law(n, h, n_min=50).B)
+    assert s["n_used"] == 351 and s["B_m"] == pytest.approx(fit_log_law(n, h, n_min=50).B)
     assert s["lags"] == 3 and s["joint_df"] == 6
     assert s["joint_F"] == pytest.approx(granger(h, z, 3, alpha=0.05).F)
     assert s["joint_critical"] == pytest.approx(12.5916, abs=1e-4)  # chi2_0.95(6)
@@ -112,16 +112,16 @@ def test_gaps_and_short_runs_leave_reasons_not_exceptions():
     run.cycles["/cycles/settlement"] = (n[keep], h[keep])
     s = summarize_run(run)
     assert s["joint_F"] is None and "not consecutive" in s["granger_error"]
-    assert s["B"] is not None
+    assert s["B_m"] is not None
 
     short, _ = fake_run(n_cycles=6)
     s = summarize_run(short)
     assert s["joint_F"] is None and "too short" in s["granger_error"]
-    assert s["B"] is not None and s["n_used"] == 6
+    assert s["B_m"] is not None and s["n_used"] == 6
 
     tiny, _ = fake_run(n_cycles=2)
     s = summarize_run(tiny)
-    assert s["B"] is None and "need at least 3 points" in s["law_error"]
+    assert s["B_m"] is None and "need at least 3 points" in s["law_error"]
 
 
 def test_zero_initial_contacts_gives_no_loss():

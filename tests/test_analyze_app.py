@@ -69,7 +69,10 @@ def test_one_run_prints_fits_and_writes_summary_and_figures(short_run, tmp_path,
     row = rows[0]
     assert float(row["frequency_hz"]) == 30.0 and float(row["width_fraction"]) == 0.5
     assert row["n_cycles"] == "5" and row["law_error"] == ""
-    assert np.isfinite(float(row["B"])) and float(row["se_B_hac"]) > 0 and float(row["se_A_hac"]) > 0
+    assert np.isfinite(float(row["B_m"])) and float(row["se_B_hac_m"]) > 0 and float(row["se_A_hac_m"]) > 0
+    # the log law's columns carry their unit (m); no bare A, B or se_* is left
+    assert {"A_m", "B_m", "se_A_m", "se_B_m", "se_A_hac_m", "se_B_hac_m"} <= set(row)
+    assert not {"A", "B", "se_A", "se_B", "se_A_hac", "se_B_hac"} & set(row)
     assert float(row["acc_median_g"]) > 0 and float(row["acc_harmonic_g"]) > 0
     assert row["joint_F"] == "" and "too short" in row["granger_error"]
     assert not (out / "table1.csv").exists()
@@ -124,7 +127,7 @@ def test_run_without_cycles_is_reported_not_fatal(tmp_path, capsys):
     assert "log law       not fitted: no loading cycle recorded" in text
     assert "causality     not computed" in text
     row = _rows(tmp_path / "out" / "summary.csv")[0]
-    assert row["n_cycles"] == "0" and row["B"] == "" and "no loading cycle" in row["law_error"]
+    assert row["n_cycles"] == "0" and row["B_m"] == "" and "no loading cycle" in row["law_error"]
     assert _is_png(tmp_path / "out" / "stopped_settlement.png")
 
 
@@ -168,8 +171,8 @@ def test_B_acceleration_transition_on_synthetic_summaries(tmp_path):
     rng = np.random.default_rng(5)
     acc = np.linspace(0.4, 2.6, 12)
     B = np.where(acc < 1.4, 0.01 * acc, 0.014 + 0.2 * (acc - 1.4)) * 1e-3 + 1e-7 * rng.standard_normal(12)
-    summaries = [{"acc_harmonic_g": a, "B": b, "se_B_hac": 2e-7, "width_fraction": 0.5} for a, b in zip(acc, B)]
-    summaries += [{"acc_harmonic_g": a, "B": 0.02e-3 * a, "se_B_hac": 1e-7, "width_fraction": 1.0} for a in acc[:3]]
+    summaries = [{"acc_harmonic_g": a, "B_m": b, "se_B_hac_m": 2e-7, "width_fraction": 0.5} for a, b in zip(acc, B)]
+    summaries += [{"acc_harmonic_g": a, "B_m": 0.02e-3 * a, "se_B_hac_m": 1e-7, "width_fraction": 1.0} for a in acc[:3]]
     fits = transition_fits(summaries)
     assert isinstance(fits[0.5], TransitionFit) and abs(fits[0.5].breakpoint - 1.4) < 0.05
     assert isinstance(fits[1.0], str) and "needs 4" in fits[1.0]
@@ -199,6 +202,10 @@ def test_B_acceleration_transition_on_synthetic_summaries(tmp_path):
     assert rows[0]["acc_c_g"] == fits[0.5].breakpoint and rows[0]["n_runs"] == 12
     assert rows[2]["gap_lo_g"] == steps[0.5].gap[0] and rows[2]["n_below"] == steps[0.5].n_below
     assert "needs 4" in rows[1]["error"] and "acc_c_g" not in rows[3]
+    assert rows[0]["slope_above_m_per_g"] == fits[0.5].slope_above
+    assert rows[0]["value_at_c_m"] == fits[0.5].value and rows[0]["wrss_m2"] == fits[0.5].wrss
+    assert rows[2]["level_below_m"] == steps[0.5].level_below
+    assert rows[2]["se_above_m"] == steps[0.5].se_above
     _write_csv(tmp_path / "transition.csv", rows)
     with open(tmp_path / "transition.csv", encoding="utf-8") as fh:
         back = list(csv.DictReader(fh))

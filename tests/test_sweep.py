@@ -206,8 +206,8 @@ def test_a_finished_recording_must_hold_the_scene_asked_for(tmp_path, monkeypatc
     # the static part decides; a finished run is then read whole for its readings
     read = Reader(static=lambda path: {"ok": Recording.ok, "stop_reason": Recording.stop_reason,
                                        "scene": Recording.scene},
-                  readings=lambda path: {"B": 1.0})
-    assert check_recording(spec, read) == ("finished", {"B": 1.0})
+                  readings=lambda path: {"B_m": 1.0})
+    assert check_recording(spec, read) == ("finished", {"B_m": 1.0})
     assert check_recording(spec, read)[0] == "finished"
     Recording.scene = dict(recorded, **{"load.dF": 100.0})
     assert check_recording(spec, read)[0] == ("made with other values (load.dF: 100.0 recorded, "
@@ -282,7 +282,7 @@ def test_presets_plan_the_runs_they_document(tmp_path):
 def test_tables_keep_a_row_for_every_run(tmp_path):
     sweep = load_sweep(sweep_file(tmp_path, '[grid]\n"load.dF" = [100.0, 150.0]\n'))
     a, b = plan(sweep, tmp_path)
-    rows = [result_row(a, "completed", {"B": 2e-5, "se_B_hac": 1e-6, "acc_max_g": 0.8,
+    rows = [result_row(a, "completed", {"B_m": 2e-5, "se_B_hac_m": 1e-6, "acc_max_g": 0.8,
                                         "joint_F": 12.5, "joint_reject": True,
                                         "wall_time_s": 10.0}),
             result_row(b, "failed", None, error="SimulationError: blew up\nmore", wall_time_s=3.0)]
@@ -293,11 +293,11 @@ def test_tables_keep_a_row_for_every_run(tmp_path):
     assert [r["run_id"] for r in got] == ["dF100", "dF150"]
     assert got[0]["load.dF"] == "100.0" and got[0]["status"] == "completed"
     assert got[1]["status"] == "failed" and got[1]["error"].startswith("SimulationError: blew up")
-    assert got[1]["B"] == "" and got[1]["wall_time_s"] == "3.0"
+    assert got[1]["B_m"] == "" and got[1]["wall_time_s"] == "3.0"
     import pyarrow.parquet as pq
 
     table = pq.read_table(tmp_path / "sweep.parquet")
-    assert table.num_rows == 2 and table.column("B").to_pylist() == [2e-5, None]
+    assert table.num_rows == 2 and table.column("B_m").to_pylist() == [2e-5, None]
     text = format_rows(rows)
     assert "dF100" in text and "0.02" in text and "failed" in text and "yes" in text
 
@@ -367,7 +367,7 @@ def test_quick_preset_on_two_workers_then_resume(tmp_path, capsys):
     assert [r["run_id"] for r in rows] == ids
     assert all(r["status"] == "completed" and r["error"] == "" for r in rows)
     assert [r["load.frequency"] for r in rows] == ["20.0", "20.0", "40.0", "40.0"]
-    assert all(r["n_cycles"] == "3" and float(r["B"]) > 0 and float(r["se_B_hac"]) >= 0
+    assert all(r["n_cycles"] == "3" and float(r["B_m"]) > 0 and float(r["se_B_hac_m"]) >= 0
                and float(r["acc_max_g"]) > 0 and 0 < float(r["acc_harmonic_g"]) < float(r["acc_max_g"])
                and r["contact_loss_percent"] != ""
                and float(r["wall_time_s"]) > 0 for r in rows)
@@ -399,7 +399,7 @@ def test_quick_preset_on_two_workers_then_resume(tmp_path, capsys):
     assert {p.name: p.stat().st_mtime_ns for p in out.glob("*.rrd")} == stamps
     again = rows_of(out / "sweep.csv")
     assert [r["status"] for r in again] == ["skipped"] * 4
-    assert [r["B"] for r in again] == [r["B"] for r in rows]
+    assert [r["B_m"] for r in again] == [r["B_m"] for r in rows]
 
     # Other values for every run (--set) would run them all again: the plan says so.
     from analysis.readings import READER
@@ -418,7 +418,7 @@ def test_quick_preset_on_two_workers_then_resume(tmp_path, capsys):
     assert "3 finished (skipped), 1 to run" in text and "f40_dF100: runs again" in text
     final = rows_of(out / "sweep.csv")
     assert [r["status"] for r in final] == ["skipped", "skipped", "completed", "skipped"]
-    assert final[2]["B"] == rows[2]["B"]  # the same scene and seed: the same run
+    assert final[2]["B_m"] == rows[2]["B_m"]  # the same scene and seed: the same run
 
 
 def test_a_failing_run_is_reported_and_the_others_complete(tmp_path, capsys):
@@ -437,9 +437,9 @@ id = "stuck"
     captured = capsys.readouterr()
     assert code == 1
     rows = {r["run_id"]: r for r in rows_of(out / "sweep.csv")}
-    assert rows["ok_f40"]["status"] == "completed" and float(rows["ok_f40"]["B"]) > 0
+    assert rows["ok_f40"]["status"] == "completed" and float(rows["ok_f40"]["B_m"]) > 0
     stuck = rows["stuck_f40"]
-    assert stuck["status"] == "failed" and stuck["B"] == ""
+    assert stuck["status"] == "failed" and stuck["B_m"] == ""
     assert "SimulationError" in stuck["error"] and "did not reach equilibrium" in stuck["error"]
     assert "1 of 2 runs failed" in captured.err and "stuck_f40: SimulationError" in captured.err
     assert "[sweep] failed" in captured.err and "[sweep] started  ok_f40" in captured.err
@@ -481,7 +481,7 @@ id = "ok"
     for rid in ("stuck_dF100", "stuck_dF150"):
         assert rows[rid]["status"] == "failed" and "did not reach equilibrium" in rows[rid]["error"]
     ok_ids = ("ok_dF100", "ok_dF150")
-    assert all(rows[r]["status"] == "completed" and float(rows[r]["B"]) > 0 for r in ok_ids)
+    assert all(rows[r]["status"] == "completed" and float(rows[r]["B_m"]) > 0 for r in ok_ids)
     log = (out_b / "ok_dF100.log").read_text()
     assert "as one batch of 4" in log and "running again without it" in log
     assert "as one batch of 2" in log  # the two that were left, together again
@@ -494,7 +494,7 @@ id = "ok"
     capsys.readouterr()
     rows_a = {r["run_id"]: r for r in rows_of(out_a / "sweep.csv")}
     for rid in ok_ids:
-        for col in ("B", "se_B_hac", "acc_max_g", "contact_loss_percent", "n_cycles"):
+        for col in ("B_m", "se_B_hac_m", "acc_max_g", "contact_loss_percent", "n_cycles"):
             assert rows[rid][col] == rows_a[rid][col], (rid, col)
         run_b, run_a = load_run(out_b / f"{rid}.rrd"), load_run(out_a / f"{rid}.rrd")
         assert run_b.ok and run_a.ok

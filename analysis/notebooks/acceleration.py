@@ -73,7 +73,8 @@ for s in summaries:
 for key, group in groups.items():
     print(f"{CONFINEMENT_LABELS[key]} (width fraction {key:g}): {len(group)} run(s)")
     for s in sorted(group, key=lambda s: s.get(ACC) or 0.0):
-        B = "-" if s["B"] is None else f"{s['B'] * 1e3:.4g} mm"
+        se = "-" if s.get("se_B_hac_m") is None else f"{s['se_B_hac_m'] * 1e3:.2g}"
+        B = "-" if s["B_m"] is None else f"{s['B_m'] * 1e3:.4g} +- {se} mm (HAC)"
         acc = "-" if s.get(ACC) is None else f"{s[ACC]:.3g} g"
         print(f"   f = {s['frequency_hz']:g} Hz, dF = {s['dF_N']:g} N: {ACC} = {acc}, B = {B}"
               + (f" (no fit: {s['law_error']})" if s["law_error"] else ""))
@@ -90,7 +91,9 @@ for key, fit in fits.items():
         lo, hi = fit.breakpoint_interval
         print(f"{group_label(key)}: breakpoint {fit.breakpoint:.3g} g "
               f"({100 * fit.level:.0f} % interval {lo:.3g}-{hi:.3g}{', at bound' if fit.interval_at_bound else ''}); "
-              f"slopes {fit.slope_below * 1e3:.3g} and {fit.slope_above * 1e3:.3g} mm/g (paper: transition near 1.4 g)")
+              f"slopes {fit.slope_below * 1e3:.3g} +- {fit.se_slope_below * 1e3:.2g} and "
+              f"{fit.slope_above * 1e3:.3g} +- {fit.se_slope_above * 1e3:.2g} mm/g "
+              f"(paper: transition near 1.4 g)")
     else:
         print(f"{group_label(key)}: no transition fit ({fit})")
 # The step model: B at two levels either side of one acceleration (a bed that holds or
@@ -103,7 +106,8 @@ for key, step in steps.items():
     lo, hi = step.threshold_interval
     print(f"{group_label(key)}: step at {step.threshold:.3g} g (between runs at {step.gap[0]:.3g} and "
           f"{step.gap[1]:.3g} g; bootstrap {100 * step.level:.0f} %: {lo:.3g}-{hi:.3g}); B = "
-          f"{step.level_below * 1e3:.3g} mm below, {step.level_above * 1e3:.3g} mm above")
+          f"{step.level_below * 1e3:.3g} +- {step.se_below * 1e3:.2g} mm below, "
+          f"{step.level_above * 1e3:.3g} +- {step.se_above * 1e3:.2g} mm above")
 fig_B = figures.plot_B_acceleration(summaries, acc_key=ACC, fits=fits, steps=steps)
 figures.save(fig_B, FIGURES / "B_acceleration.png")
 fig_B

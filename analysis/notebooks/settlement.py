@@ -58,24 +58,39 @@ print(f"{len(runs)} run(s); figures to {FIGURES}")
 # ## The log law, run by run
 #
 # `B` is the settlement speed (mm per e-fold of cycles). Per-cycle residuals are
-# autocorrelated, so the Newey-West (HAC) error of `B` is the one to quote.
+# autocorrelated, so the Newey-West (HAC) error of `B` is the one to quote. Coefficients are
+# printed with their HAC errors, lengths in mm (the exponents of the power laws have no unit).
 
 # %%
 LAWS = ("log", "power", "shenton") if SMOKE else ("log", "power", "power_offset", "shenton")
+#: (law, coefficient) without a unit: the exponents; every other coefficient is a length.
+EXPONENTS = {("power", "b"), ("power_offset", "c")}
+
+
+def coefficient(fit, k: int) -> str:
+    """``name = value +- HAC error``, in mm for a length."""
+    name, value, se = fit.names[k], fit.params[k], fit.se_hac[k]
+    if (fit.law, name) in EXPONENTS:
+        return f"{name} = {value:.4g} +- {se:.2g}"
+    return f"{name} = {value * 1e3:.4g} +- {se * 1e3:.2g} mm"
+
+
 for run in runs:
     n, h = cycle_series(run, CYCLE_PATHS["settlement"])
-    print(f"{figures.run_label(run)}: {n.size} cycles")
+    print(f"{figures.run_label(run)}: {n.size} cycles (coefficients +- their HAC errors)")
     try:
         ranked = compare_laws(n, h, n_min=N_MIN, laws=LAWS)
     except (ValueError, RuntimeError) as exc:
         print(f"   no fit: {exc}")
         continue
     for fit in ranked:
-        coefs = ", ".join(f"{k} = {p:.4g}" for k, p in zip(fit.names, fit.params))
+        coefs = ", ".join(coefficient(fit, k) for k in range(len(fit.names)))
         print(f"   {fit.formula:<22} AIC - best = {fit.aic - ranked[0].aic:7.2f}   {coefs}   r2 = {fit.r2:.3f}")
     log = next(f for f in ranked if f.law == "log")
-    print(f"   log law: B = {log.B * 1e3:.4g} mm, se {log.se_B * 1e3:.2g} (classical), "
-          f"{log.se_B_hac * 1e3:.2g} mm (HAC, lag {log.hac_lags})")
+    for name in ("A", "B"):
+        value, se, se_hac = (getattr(log, key) for key in (name, f"se_{name}", f"se_{name}_hac"))
+        print(f"   log law: {name} = {value * 1e3:.4g} +- {se_hac * 1e3:.2g} mm (HAC, lag "
+              f"{log.hac_lags}; classical se {se * 1e3:.2g} mm)")
 
 # %%
 fig_settlement = figures.plot_settlement(runs, n_min=N_MIN)

@@ -83,8 +83,9 @@ class SweepProgress:
             what = f"FAILED: {short_error(row.get('error'))}"
         else:
             self.done += 1
-            b = row.get("B")
-            what = (f"B = {fmt_number(b, '.4g', 1e3)} mm, acc harmonic "
+            b = row.get("B_m")
+            what = (f"B = {fmt_number(b, '.4g', 1e3)} +- "
+                    f"{fmt_number(row.get('se_B_hac_m'), '.2g', 1e3)} mm (HAC), acc harmonic "
                     f"{fmt_number(row.get('acc_harmonic_g'), '.3g')} g"
                     if b is not None else "completed")
         wall = row.get("wall_time_s")

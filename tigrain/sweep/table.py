@@ -24,7 +24,7 @@ __all__ = ["SUMMARY_COLUMNS", "PROVENANCE_COLUMNS", "ROW_COLUMNS", "result_row",
 SUMMARY_COLUMNS = (
     "frequency_hz", "dF_N", "F0_N", "width_fraction", "grains_count", "cycles_planned",
     "n_cycles", "stop_reason",
-    "B", "se_B_hac", "r2", "acc_harmonic_g", "acc_max_g", "acc_median_g",
+    "B_m", "se_B_hac_m", "r2", "acc_harmonic_g", "acc_max_g", "acc_median_g",
     "contact_loss_percent",
     "lags", "alpha",
     "joint_F", "joint_df", "joint_critical", "joint_reject",
@@ -118,14 +118,14 @@ def fmt_number(x: Any, spec: str, scale: float = 1.0) -> str:
 
 def format_rows(rows: Sequence[Mapping[str, Any]]) -> str:
     """A short fixed-width table of the rows: status, B, acceleration, contact loss, Granger."""
-    headers = ["run", "status", "N", "B (mm)", "se_hac", "acc harm. (g)", "loss (%)",
+    headers = ["run", "status", "N", "B (mm)", "se_hac (mm)", "acc harm. (g)", "loss (%)",
                "F joint", "crit", "rej", "F z->h", "crit", "rej", "wall (s)"]
 
     def flag(x):
         return "-" if x is None else ("yes" if x else "no")
 
     cells = [[str(r["run_id"]), str(r["status"]), fmt_number(r.get("n_cycles"), ".0f"),
-              fmt_number(r.get("B"), ".4g", 1e3), fmt_number(r.get("se_B_hac"), ".2g", 1e3),
+              fmt_number(r.get("B_m"), ".4g", 1e3), fmt_number(r.get("se_B_hac_m"), ".2g", 1e3),
               fmt_number(r.get("acc_harmonic_g"), ".3g"), fmt_number(r.get("contact_loss_percent"), ".3g"),
               fmt_number(r.get("joint_F"), ".2f"), fmt_number(r.get("joint_critical"), ".2f"),
               flag(r.get("joint_reject")), fmt_number(r.get("directional_F"), ".2f"),
