@@ -43,6 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--max-frames", type=int, default=None, help="stop after M frames")
     parser.add_argument("--contacts", action="store_true", help="also draw the contact network, if recorded")
+    parser.add_argument("--full-container", action="store_true",
+                        help="draw the whole container (default: the bed and the sleeper with a "
+                             "margin, from the frames once the sleeper is placed)")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -72,8 +75,9 @@ def frame_title(name: str, t: float, frequency: float | None, settlement: float 
     if t < 0:
         parts.append("before loading")
     elif frequency is not None:
-        # a frame at the end of cycle n (t = n / f) belongs to cycle n; t = 0 is the start
-        n = math.ceil(round(t * frequency, 9))
+        # a frame at the end of cycle n (t = n / f, stored to the nanosecond) belongs to
+        # cycle n; t = 0 is the start
+        n = math.ceil(round(t * frequency, 6))
         parts.append(f"cycle {n}" if n >= 1 else "load starts")
     if settlement is not None and np.isfinite(settlement):
         parts.append(f"h = {settlement * 1e3:.3f} mm")
@@ -123,7 +127,8 @@ class _Progress:
 class FrameDrawer:
     """One matplotlib figure reused for every frame; :meth:`draw` returns an (H, W, 3) uint8 image."""
 
-    def __init__(self, run: Any, width_px: int, color: str, contacts: bool):
+    def __init__(self, run: Any, width_px: int, color: str, contacts: bool,
+                 full_container: bool = False):
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.collections import LineCollection, PolyCollection
         from matplotlib.figure import Figure
@@ -161,30 +166,44 @@ class FrameDrawer:
         self.values = None
         self.norm = None
         self.cmap = None
+        self.legend = None  # (colour bar label, ticks or None)
         if color == "residual":
             try:
-                _, self.values = run.grain_values()
+                _, values = run.grain_values()
+                self.values = values * 1e3  # m -> mm
                 finite = self.values[np.isfinite(self.values)]
                 lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
                 self.norm = matplotlib.colors.Normalize(lo, hi if hi > lo else lo + 1.0)
                 self.cmap = matplotlib.colormaps["viridis"]
+                self.legend = ("residual vertical displacement since loading (mm)", None)
             except KeyError:
-                print("tigrain render: no per-grain values in this recording; drawing without colour", file=sys.stderr)
+                print("tigrain render: this recording holds no per-grain residual displacement; "
+                      "the grains are drawn in one colour (as --color none)", file=sys.stderr)
         elif color == "contacts":
             try:
                 _, counts = run.grain_contact_counts()
                 self.values = counts.astype(np.float64)
                 self.norm = matplotlib.colors.BoundaryNorm(np.arange(-0.5, 7.5, 1.0), 7, clip=True)
                 self.cmap = matplotlib.colormaps["viridis"].resampled(7)
+                self.legend = ("contacts per grain (6: six or more)", list(range(7)))
             except KeyError:
-                print("tigrain render: no contact counts in this recording; drawing without colour", file=sys.stderr)
+                print("tigrain render: this recording holds no contact counts; the grains are "
+                      "drawn in one colour (as --color none)", file=sys.stderr)
 
-        # World extent: the container up to what is drawn (grains, sleeper), not its empty top.
+        # World extent: the bed and the sleeper with a margin, from the frames once the
+        # sleeper is placed (the grains falling from the generation's lattice before it are
+        # cut off), or the last frame without a sleeper; the whole container with
+        # ``full_container``.
         inside = np.arange(self.verts.shape[1]) < self.nverts[:, None]
         r_max = float(np.max(np.hypot(self.verts[..., 0], self.verts[..., 1]) * inside, initial=0.0))
-        top = min(float(np.nanmax(self.pos[..., 1])) + r_max, self.height_m) if self.pos.size else self.height_m
-        if self.sleeper_y is not None and len(self.sleeper_y):
-            top = max(top, float(np.nanmax(self.sleeper_y)) + self.sleeper_h)
+        if full_container or not self.pos.size:
+            top = self.height_m
+        else:
+            placed = (self.t >= self.sleeper_t[0] if self.sleeper_y is not None
+                      and len(self.sleeper_t) else np.arange(len(self.t)) == len(self.t) - 1)
+            top = min(float(np.nanmax(self.pos[placed][..., 1])) + r_max, self.height_m)
+            if self.sleeper_y is not None and len(self.sleeper_y):
+                top = max(top, float(np.nanmax(self.sleeper_y)) + self.sleeper_h)
         top = max(top, 0.25 * self.width_m)
         margin = 0.04 * max(self.width_m, top)
         self.xlim = (-margin, self.width_m + margin)
@@ -192,12 +211,21 @@ class FrameDrawer:
         title_px = 40
         aspect = (self.ylim[1] - self.ylim[0]) / (self.xlim[1] - self.xlim[0])
         self.w_px = width_px - width_px % 2
-        self.h_px = int(round(self.w_px * aspect)) + title_px
+        legend_px = min(110, self.w_px // 4) if self.legend is not None else 0  # a colour bar
+        self.h_px = int(round((self.w_px - legend_px) * aspect)) + title_px
         self.h_px += self.h_px % 2
         dpi = 100.0
         self.fig = Figure(figsize=(self.w_px / dpi, self.h_px / dpi), dpi=dpi)
         self.canvas = FigureCanvasAgg(self.fig)
-        self.ax = self.fig.add_axes((0.0, 0.0, 1.0, 1.0 - title_px / self.h_px))
+        frac = 1.0 - legend_px / self.w_px
+        self.ax = self.fig.add_axes((0.0, 0.0, frac, 1.0 - title_px / self.h_px))
+        if self.legend is not None:
+            label, ticks = self.legend
+            cax = self.fig.add_axes((frac + 0.02 * (1 - frac), 0.1, 0.18 * (1 - frac), 0.7))
+            bar = self.fig.colorbar(matplotlib.cm.ScalarMappable(norm=self.norm, cmap=self.cmap),
+                                    cax=cax, ticks=ticks)
+            bar.set_label(label, fontsize=8)
+            bar.ax.tick_params(labelsize=7)
         ax = self.ax
         ax.set_xlim(*self.xlim)
         ax.set_ylim(*self.ylim)
@@ -228,10 +256,10 @@ class FrameDrawer:
         self.grains.set_verts(self.outlines(k))
         if self.values is not None and self.cmap is not None:
             self.grains.set_facecolor(self.cmap(self.norm(self.values[k])))
-        if self.sleeper_y is not None and len(self.sleeper_t):
+        if self.sleeper_y is not None and len(self.sleeper_t):  # drawn once it is placed
             j = int(np.clip(np.searchsorted(self.sleeper_t, t, side="right") - 1, 0, len(self.sleeper_t) - 1))
             self.sleeper.set_xy((0.0, float(self.sleeper_y[j])))
-            self.sleeper.set_visible(True)
+            self.sleeper.set_visible(bool(t >= self.sleeper_t[0]))
         if self.contact_segments is not None and len(self.contact_t):
             j = int(np.clip(np.searchsorted(self.contact_t, t, side="right") - 1, 0, len(self.contact_t) - 1))
             self.contact_lines.set_segments(list(self.contact_segments[j]))
@@ -251,7 +279,8 @@ def _frames(drawer: FrameDrawer, indices: np.ndarray, progress: _Progress) -> It
 
 
 def render(run_path: Path, output: Path, *, fps: float = 30.0, every: int = 1, width: int = 960,
-           color: str = "residual", max_frames: int | None = None, contacts: bool = False) -> list[Path]:
+           color: str = "residual", max_frames: int | None = None, contacts: bool = False,
+           full_container: bool = False) -> list[Path]:
     """Draw the frames of ``run_path`` into ``output`` (a folder of PNGs or an .mp4); return the files written."""
     from analysis.io import RecordingReadError, load_run
 
@@ -269,7 +298,7 @@ def render(run_path: Path, output: Path, *, fps: float = 30.0, every: int = 1, w
     except KeyError as exc:
         raise UserError(f"recording '{run_path}' has no static geometry: {exc}") from exc
 
-    drawer = FrameDrawer(run, width, color, contacts)
+    drawer = FrameDrawer(run, width, color, contacts, full_container)
     indices = frame_indices(len(drawer.t), every, max_frames)
     if len(indices) == 0:
         raise UserError(f"recording '{run_path}' has no frames to draw")
@@ -325,6 +354,7 @@ def main(args: argparse.Namespace) -> int:
     written = render(
         run_path, output, fps=args.fps, every=args.every, width=args.width,
         color=args.color, max_frames=args.max_frames, contacts=args.contacts,
+        full_container=args.full_container,
     )
     where = output if suffix == ".mp4" else f"{output}/ ({len(written)} PNG frames)"
     print(f"wrote {where}", file=sys.stderr)
