@@ -18,6 +18,7 @@ from pathlib import Path
 from urllib.parse import quote
 
 from apps.cli import UserError
+from tigrain.io.viewer import has_display  # noqa: F401  (tests reach it as view.has_display)
 
 HELP = "open a recording in the Rerun viewer"
 
@@ -31,14 +32,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--web-port", type=int, default=9090, help="HTTP port of the web viewer (default 9090)")
     parser.add_argument("--grpc-port", type=int, default=9876, help="gRPC port the web viewer reads from (default 9876)")
-
-
-def has_display(environ: dict[str, str] | None = None) -> bool:
-    """Whether a native window can open: on Linux DISPLAY or WAYLAND_DISPLAY must be set."""
-    env = os.environ if environ is None else environ
-    if sys.platform.startswith("linux"):
-        return bool(env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"))
-    return True
 
 
 def web_url(web_port: int, grpc_port: int) -> str:

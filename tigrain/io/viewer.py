@@ -20,10 +20,12 @@ __all__ = ["VIEWER_PORT", "has_display", "grpc_address", "port_is_open"]
 VIEWER_PORT = 9876
 
 
-def has_display() -> bool:
-    """Whether a native viewer window can open: on Linux, DISPLAY or WAYLAND_DISPLAY is set."""
+def has_display(environ: dict[str, str] | None = None) -> bool:
+    """Whether a native viewer window can open: on Linux, DISPLAY or WAYLAND_DISPLAY is set
+    (in ``environ``, default this process's environment)."""
+    env = os.environ if environ is None else environ
     if sys.platform.startswith("linux"):
-        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+        return bool(env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"))
     return True
 
 
