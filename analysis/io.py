@@ -500,7 +500,11 @@ class Run:
         """Container and sleeper sizes, m: ``container_width``, ``container_height``, ``sleeper_width``, ``sleeper_height``."""
         walls = self._static_values(PATH_WALLS)
         sleeper = self._static_values(PATH_SLEEPER, missing_ok=True)
-        out = {"container_width": float(walls["container_width"]), "container_height": float(walls["container_height"])}
+        if "width" in walls:  # schema 2
+            out = {"container_width": float(walls["width"]), "container_height": float(walls["height"])}
+        else:  # schema 1 named them after the scene keys
+            out = {"container_width": float(walls["container_width"]),
+                   "container_height": float(walls["container_height"])}
         if "width" in sleeper:
             out["sleeper_width"] = float(sleeper["width"])
             out["sleeper_height"] = float(sleeper["height"])

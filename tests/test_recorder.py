@@ -650,3 +650,17 @@ def test_connect_streams_to_a_running_server(tmp_path):
     finally:
         server.terminate()
         server.wait(timeout=10)
+
+
+def test_geometry_reads_the_walls_of_schema_1(tmp_path, monkeypatch):
+    """Schema 1 named the walls' sizes after the scene keys (``container_width``); schema 2
+    calls them ``width`` and ``height`` (the viewer's merged schema refused the first)."""
+    path = tmp_path / "run.rrd"
+    write_run(path)
+    run = load_run(path)
+    assert run.geometry()["container_width"] == 0.1
+    old = {"container_width": 0.2, "container_height": 0.3}
+    original = run._static_values
+    monkeypatch.setattr(run, "_static_values", lambda p, **kw: old if p == "/world/walls"
+                        else original(p, **kw))
+    assert run.geometry()["container_width"] == 0.2 and run.geometry()["container_height"] == 0.3

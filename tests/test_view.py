@@ -126,3 +126,48 @@ def test_web_serves_on_loopback(recording, tmp_path):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
+
+
+VULKAN_ICDS = ("/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d")
+
+
+def _software_vulkan() -> bool:
+    return any(Path(d).is_dir() and any(Path(d).glob("lvp_icd*.json")) for d in VULKAN_ICDS)
+
+
+def test_a_real_viewer_opens_the_recording_and_draws_the_layer(tmp_path, tmp_path_factory):
+    """The wheel's native viewer under a virtual X display (Xvfb) with Mesa's software
+    Vulkan (lavapipe) opens a real run's recording and takes a screenshot of it: the stored
+    layout with the layer drawn (the grains' colours in the layer view), not an empty
+    window, and no data source that failed to load. The screenshot is kept as the test's
+    artefact (``test-artefacts/viewer.png``)."""
+    import shutil
+
+    import imageio.v3 as iio
+    import numpy as np
+
+    import recordings
+
+    missing = [name for name, ok in (("xvfb-run (Debian's xvfb)", shutil.which("xvfb-run")),
+                                     ("Mesa's software Vulkan (mesa-vulkan-drivers)",
+                                      _software_vulkan())) if not ok]
+    if missing:
+        pytest.skip("no " + " and no ".join(missing) + ": the viewer cannot draw here "
+                    "(apt-get install xvfb mesa-vulkan-drivers)")
+    rrd = recordings.recording(tmp_path_factory, *recordings.SHORT)
+    shot = tmp_path / "viewer.png"
+    cmd = ["xvfb-run", "-a", "-s", "-screen 0 1400x1000x24", *view.rerun_command(), str(rrd),
+           "--window-size", "1280x900", "--screenshot-to", str(shot)]
+    env = dict(os.environ, XDG_RUNTIME_DIR=str(tmp_path))
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=180, env=env)
+    log = done.stdout + done.stderr
+    assert done.returncode == 0 and shot.is_file(), log[-3000:]
+    assert "Data source failed" not in log, log[-3000:]
+    artefacts = Path(__file__).resolve().parents[1] / "test-artefacts"
+    artefacts.mkdir(exist_ok=True)
+    shutil.copyfile(shot, artefacts / "viewer.png")
+    image = iio.imread(shot)[..., :3].astype(int)
+    h, w = image.shape[:2]
+    layer = image[int(0.04 * h):int(0.57 * h), int(0.16 * w):int(0.52 * w)]  # the layer view
+    saturation = layer.max(axis=-1) - layer.min(axis=-1)
+    assert np.count_nonzero(saturation > 60) > 2000, "the layer view is blank"

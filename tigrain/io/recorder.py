@@ -336,7 +336,9 @@ class Recorder:
             self._log_static(
                 PATH_WALLS,
                 rr.LineStrips2D(strips, colors=colors, labels=labels, show_labels=False),
-                typed_values({"container_width": width, "container_height": height}),
+                # named "width"/"height": a component named like a scene key with its dot
+                # made "_" ("container_width") breaks the viewer's merged schema
+                typed_values({"width": width, "height": height}),
             )
             if sleeper_width is not None or sleeper_height is not None:
                 self._log_static(

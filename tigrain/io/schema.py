@@ -11,10 +11,11 @@ from __future__ import annotations
 from types import MappingProxyType
 from typing import Mapping
 
-#: Version of the recording schema; bumped on any change of the contract.
-SCHEMA_VERSION = 1
+#: Version of the recording schema; bumped on any change of the contract (2: the walls'
+#: sizes are the components ``width`` and ``height`` of ``/world/walls``).
+SCHEMA_VERSION = 2
 #: Schema versions the reader understands.
-SUPPORTED_SCHEMA_VERSIONS: tuple[int, ...] = (1,)
+SUPPORTED_SCHEMA_VERSIONS: tuple[int, ...] = (1, 2)
 
 #: Application id shared by every run, so one stored blueprint lays out every recording.
 APPLICATION_ID = "tigrain"
