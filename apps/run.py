@@ -153,7 +153,8 @@ def print_summary(result) -> None:
     if dep:
         print(f"deposition       {dep['time']:.4g} s simulated, {dep['steps']} steps")
     print(f"bed height       {bed['bed_height'] * 1e3:.2f} mm")
-    print(f"solid fraction   {bed['solid_fraction']:.3f}")
+    print(f"solid fraction   {bed['solid_fraction']:.3f} (the bed's core, below its top "
+          "layer of 2 r_max; the maps' cells reach into the free surface)")
     print(f"coordination     {bed['coordination']:.2f} (grain-grain contacts per grain; "
           f"{bed['contacts']} contacts, {bed['boundary_contacts']} with boundaries)")
     print(f"max overlap      {bed['max_overlap'] * 1e6:.3g} um "

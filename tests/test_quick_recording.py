@@ -8,6 +8,8 @@ has ``record.energy = true``) with a balance error within the tolerance of
 """
 
 import numpy as np
+
+import tigrain
 import pytest
 
 from analysis.io import load_run
@@ -35,7 +37,7 @@ def run(tmp_path_factory):
 
 def test_identity_and_scene(run):
     assert run.application_id == "tigrain" and run.ok and run.stop_reason == "completed"
-    assert run.schema_version == 1
+    assert run.schema_version == tigrain.SCHEMA_VERSION == 2
     assert run.scene["grains.count"] == 40 and run.scene["load.cycles"] == 5
     assert "[grains]" in run.scene_toml
 

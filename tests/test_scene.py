@@ -185,7 +185,10 @@ def test_set_style_overrides(tmp_path):
     assert sc.load.dF == 1000.0 and isinstance(sc.load.dF, float)
     refused(["load.dF=-1000"], "load.dF", "-1000", "must be >= 0")
     refused(["load.dF=lots"], "load.dF", "'lots'", "must be a number")
-    refused(["load.dF"], "load.dF", "None", "key=value")
+    with pytest.raises(SceneError, match=re.escape("override 'load.dF' has no '=': write it "
+                                                   "key=value, e.g. load.dF=1000")) as info:
+        load_scene(None, ["load.dF"])  # one line naming the override, no "= None"
+    assert info.value.key == "load.dF" and "None" not in str(info.value)
     # on top of a file, the override wins and is checked the same way
     path = tmp_path / "s.toml"
     path.write_text("name = 'base'\n[load]\ndF = 500.0\n")

@@ -75,6 +75,10 @@ print(f"maps: {source}")
 fig_maps = figures.plot_field_maps(run, maps=maps, source=source)
 figures.save(fig_maps, FIGURES / "fields.png")
 sleeper_width = run.geometry().get("sleeper_width")
+# the maps' solid fraction is the grains' share of each cell, cells reaching into the free
+# surface; the run's bed.solid_fraction is the bed's core below its top layer
+print(f"bed.solid_fraction of the run (core below the top layer): "
+      f"{run.properties.get('bed.solid_fraction', float('nan')):.3g}")
 for name, field in maps.items():
     values = field.values
     x_edges = np.linspace(field.extent[0], field.extent[1], values.shape[1] + 1)
