@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -111,3 +112,20 @@ def test_lammps_reference_times_tigrain_inside_the_lammps_window_only():
     assert lammps_reference.rate_inside(out, 10.0, 13.0) == pytest.approx(2000 / 1.5)
     with pytest.raises(SystemExit, match="no tigrain segment"):
         lammps_reference.rate_inside(out, 10.6, 10.9)
+
+
+def test_settlement_bursts_reads_a_staircase():
+    """``benchmarks/settlement_bursts.py`` on a staircase of known steps: two bursts of 3 mm
+    in 3 cycles each over a creep of 0.01 mm a cycle."""
+    from benchmarks.settlement_bursts import bursts
+
+    step = np.full(99, 0.01)
+    step[[10, 11, 12, 60, 61, 62]] = 1.0
+    h = np.concatenate([[0.0], np.cumsum(step)])
+    b = bursts(h, rate_mm=0.05, window=20)
+    assert b["final_mm"] == pytest.approx(6.0 + 93 * 0.01)
+    assert b["fast_cycles"] == 6
+    assert b["fast_share"] == pytest.approx(6.0 / b["final_mm"])
+    assert b["max_rise_mm"] == pytest.approx(3.0 + 17 * 0.01)
+    with pytest.raises(ValueError, match="no increments"):
+        bursts(h[:1], 0.05, 20)
