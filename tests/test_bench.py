@@ -41,8 +41,27 @@ def test_settled_case_record(tmp_path):
     from tigrain.io.provenance import source_commit
 
     assert (rec["git_commit"], rec["git_modified"]) == source_commit()  # the code measured
-    # the machine's noise over the timed segments (Linux: /proc/stat, the load average)
-    assert 0.0 <= rec["steal_percent"] <= 100.0 and rec["load_average"] >= 0.0
+    # the machine's noise over the timed segments (Linux: /proc/stat, the load average);
+    # None where the system does not count them (test_machine_noise covers the arithmetic)
+    steal, load = rec["steal_percent"], rec["load_average"]
+    assert steal is None or 0.0 <= steal <= 100.0
+    assert load is None or load >= 0.0
+
+
+def test_machine_noise(tmp_path, monkeypatch):
+    import tigrain.bench as tb
+
+    stat = tmp_path / "stat"
+    stat.write_text("cpu  100 0 50 800 10 0 0 40 0 0\ncpu0 50 0 25 400 5 0 0 20 0 0\n")
+    assert tb._cpu_ticks(str(stat)) == (40, 1000)
+    stat.write_text("cpu  100 0 50\n")  # a kernel that gives fewer counters
+    assert tb._cpu_ticks(str(stat)) is None
+    assert tb._cpu_ticks(str(tmp_path / "absent")) is None
+    monkeypatch.setattr(tb, "_cpu_ticks", lambda: (70, 1400))
+    assert tb.machine_noise((40, 1000), 1.5) == {"steal_percent": 7.5, "load_average": 1.5}
+    # counters that did not move, or none at the start: no figure rather than a made-up one
+    assert tb.machine_noise((70, 1400), None)["steal_percent"] is None
+    assert tb.machine_noise(None, 0.2) == {"steal_percent": None, "load_average": 0.2}
 
 
 def test_speed_error_record_of_the_defaults(tmp_path):

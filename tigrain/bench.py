@@ -37,16 +37,17 @@ def timed_segment(sim, steps: int, dt: float) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def _cpu_ticks() -> tuple[int, int] | None:
-    """(steal, total) clock ticks of all CPUs so far (``/proc/stat``), None off Linux."""
+def _cpu_ticks(path: str = "/proc/stat") -> tuple[int, int] | None:
+    """(steal, total) clock ticks of all CPUs so far (``/proc/stat``); None off Linux or
+    where the file does not give the eight counters."""
     try:
-        with open("/proc/stat") as fh:
+        with open(path) as fh:
             fields = fh.readline().split()
-    except OSError:
+        if len(fields) < 9 or fields[0] != "cpu":
+            return None
+        ticks = [int(v) for v in fields[1:9]]  # user nice system idle iowait irq softirq steal
+    except (OSError, ValueError):
         return None
-    if not fields or fields[0] != "cpu":
-        return None
-    ticks = [int(v) for v in fields[1:9]]  # user nice system idle iowait irq softirq steal
     return ticks[7], sum(ticks)
 
 
