@@ -6,8 +6,11 @@ whose recordings in the output folder are finished (and hold the same scene) are
 the others run on a local Dask cluster (one single-threaded worker process per core), on an
 existing cluster (``--scheduler``) or one after another in this process (``--serial``).
 Each run writes ``DIR/<run id>.rrd`` and ``DIR/<run id>.log``; ``DIR/sweep.csv`` and
-``DIR/sweep.parquet`` hold one row per run (rewritten as runs end). The exit status is 1
-when a run failed (the others still complete), 2 for a mistake in the input.
+``DIR/sweep.parquet`` hold one row per run (rewritten as runs end). Before it starts, the
+sweep says how much disk its recordings are expected to take. The exit status is 1 when a
+run failed (the others still complete), 2 for a mistake in the input, 3 when the cluster
+could not run it (unreachable, workers with other code, every worker lost): the same
+command resumes it.
 """
 
 from __future__ import annotations
@@ -31,6 +34,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {value}")
+    return value
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("sweep", help="sweep file (TOML); see assets/sweeps/ and docs/sweeps.md")
     p.add_argument("-o", "--out", metavar="DIR",
@@ -48,6 +61,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                        help="worker processes of the local cluster (default: one per core)")
     where.add_argument("--serial", "--no-dask", dest="serial", action="store_true",
                        help="no Dask: run one after another in this process (debugging)")
+    p.add_argument("--connect-timeout", type=_positive_float, default=30.0, metavar="S",
+                   help="seconds to reach the --scheduler before giving up (default 30)")
+    p.add_argument("--worker-wait", type=_positive_float, default=60.0, metavar="S",
+                   help="seconds the sweep waits for a worker when the cluster has none left "
+                        "before it stops (exit 3; default 60)")
     p.add_argument("--batch", type=_positive_int, default=1, metavar="N",
                    help="runs a worker advances together as the scenes of one engine (runs "
                         "of one compile key; default 1). On a CPU worker processes do as "
@@ -77,8 +95,8 @@ def _where(args, todo) -> str:
 
 def main(args: argparse.Namespace) -> int:
     from analysis.readings import READER
-    from tigrain.sweep import (SweepProgress, dispatch, format_rows, load_sweep, plan,
-                               short_error, skipped_rows, write_tables)
+    from tigrain.sweep import (ClusterError, SweepProgress, dispatch, format_rows, load_sweep,
+                               plan, short_error, skipped_rows, write_tables)
 
     if args.cycles is not None and args.cycles < 0:
         raise UserError(f"--cycles {args.cycles}: must be >= 0")
@@ -99,6 +117,8 @@ def main(args: argparse.Namespace) -> int:
     for s in todo:
         if s.state != "new":
             print(f"  {s.run_id}: runs again: {s.state}")
+    if todo:
+        _disk_line(todo, out)
     if args.dry_run:
         for s in specs:
             values = ", ".join(f"{k} = {v!r}" for k, v in s.params.items())
@@ -126,7 +146,14 @@ def main(args: argparse.Namespace) -> int:
         dispatch(todo, reader=READER, scheduler=args.scheduler, workers=args.workers,
                  serial=args.serial,
                  batch=args.batch, shared_setups=args.shared_setups, progress=progress,
-                 on_row=on_row)
+                 on_row=on_row, connect_timeout_s=args.connect_timeout,
+                 worker_wait_s=args.worker_wait)
+    except ClusterError as exc:
+        progress.close()
+        left = [r for r in order if r not in rows]
+        print(f"tigrain sweep: {exc}\n{len(left)} of {len(order)} runs not ended; the same "
+              "command resumes them", file=sys.stderr)
+        return 3
     except KeyboardInterrupt:
         progress.close()
         left = [r for r in order if r not in rows]
@@ -141,6 +168,7 @@ def main(args: argparse.Namespace) -> int:
     print()
     print(format_rows(final), end="")
     _print_table1(sweep, final)
+    _print_losses(progress.workers_lost, final)
     n_ok = sum(r["status"] != "failed" for r in final)
     print(f"\nwritten to {out}: {', '.join(p.name for p in written)}, {n_ok} finished "
           f"recording{'s' if n_ok != 1 else ''} (<run id>.rrd) and their logs")
@@ -152,6 +180,38 @@ def main(args: argparse.Namespace) -> int:
                   f"(log: {Path(r['path']).with_suffix('.log')})", file=sys.stderr)
         return 1
     return 0
+
+
+def _disk_line(todo, out: Path) -> None:
+    """The disk the runs' recordings are expected to take, beside what the folder has free."""
+    import shutil
+
+    from tigrain.io.size import expected_bytes
+
+    need = sum(expected_bytes(s.scene) for s in todo)
+    where = next((p for p in (out, *out.resolve().parents) if p.exists()), Path("."))
+    free = shutil.disk_usage(where).free
+    print(f"  recordings: about {_gb(need)} expected (docs/recording.md), {_gb(free)} free "
+          f"on {where}")
+    if need > free:
+        print(f"tigrain sweep: warning: the recordings are expected to need {_gb(need)} and "
+              f"{where} has {_gb(free)} free; a run that meets a full disk stops with its "
+              "recording readable up to its last flush", file=sys.stderr)
+
+
+def _gb(n: float) -> str:
+    return f"{n / 1e9:.2f} GB" if n >= 1e9 else f"{n / 1e6:.0f} MB"
+
+
+def _print_losses(workers_lost: list[str], rows: list[dict]) -> None:
+    """What lost workers cost the sweep: the runs they held, redone, and the worker time."""
+    redone = [r for r in rows if (r.get("attempts") or 1) > 1]
+    if not workers_lost and not redone:
+        return
+    lost_s = sum(r.get("lost_time_s") or 0.0 for r in redone)
+    print(f"\nworkers lost: {len(workers_lost)}; runs they held, redone: {len(redone)}"
+          + (f" ({', '.join(r['run_id'] for r in redone)})" if redone else "")
+          + f"; worker time lost: {lost_s:.1f} s")
 
 
 def _print_table1(sweep, rows: list[dict]) -> None:

@@ -8,11 +8,13 @@ The stages, a module each:
   output folder already holds, through a :class:`Reader` of recordings;
 * :mod:`~tigrain.sweep.dispatch`: :func:`dispatch` runs the runs still to do on a Dask
   cluster or one after another; :mod:`~tigrain.sweep.worker` is what a worker does with
-  them; :mod:`~tigrain.sweep.progress` reports them;
+  them; :mod:`~tigrain.sweep.cluster` reaches an existing cluster, checks its workers run
+  this code and watches them come and go; :mod:`~tigrain.sweep.progress` reports them;
 * :mod:`~tigrain.sweep.table`: :func:`result_row`, :func:`write_tables` and
   :func:`format_rows` make the table, one row per run.
 """
 
+from .cluster import ClusterError, check_workers, code_identity, connect
 from .dispatch import batches, default_workers, dispatch
 from .plan import Reader, RunSpec, check_recording, plan
 from .progress import SweepProgress
@@ -26,5 +28,6 @@ __all__ = [
     "run_id", "check_recording", "result_row", "skipped_rows", "ROW_COLUMNS",
     "SUMMARY_COLUMNS", "PROVENANCE_COLUMNS", "write_tables", "format_rows", "execute_batch",
     "make_task", "batches", "dispatch", "SweepProgress", "WORKER_ENV", "SETUPS_FOLDER",
-    "default_workers", "short_error", "ID_NAMES", "PROCESS_KEYS",
+    "default_workers", "short_error", "ID_NAMES", "PROCESS_KEYS", "ClusterError", "connect",
+    "code_identity", "check_workers",
 ]

@@ -10,9 +10,9 @@ import time as wallclock
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from .cluster import ALLOWED_FAILURES, WorkerWatch, allowed_failures, check_workers, connect
 from .plan import Reader, RunSpec
 from .progress import SweepProgress
-from .spec import SweepError
 from .table import result_row
 from .worker import WORKER_ENV, execute_batch, make_task
 
@@ -29,7 +29,8 @@ def default_workers() -> int:
 
 def _row_of(spec: RunSpec, outcome: Mapping[str, Any]) -> dict[str, Any]:
     return result_row(spec, outcome["status"], outcome.get("readings"),
-                      error=outcome.get("error"), wall_time_s=outcome.get("wall_time_s"))
+                      error=outcome.get("error"), wall_time_s=outcome.get("wall_time_s"),
+                      attempts=outcome.get("attempts"), lost_time_s=outcome.get("lost_s"))
 
 
 def batches(specs: Sequence[RunSpec], size: int = 1) -> list[list[RunSpec]]:
@@ -51,7 +52,8 @@ def dispatch(todo: Sequence[RunSpec], *, reader: Reader | None = None,
              workers: int | None = None, serial: bool = False, batch: int = 1,
              shared_setups: bool = True, progress: SweepProgress | None = None,
              on_row: Callable[[dict[str, Any]], None] | None = None,
-             poll_s: float = 0.5) -> dict[str, dict[str, Any]]:
+             poll_s: float = 0.5, connect_timeout_s: float = 30.0,
+             worker_wait_s: float = 60.0) -> dict[str, dict[str, Any]]:
     """Run ``todo``; return ``{run id: row}`` for every run that ended (completed or failed).
 
     ``reader`` reads each completed recording back for its row's readings (the row holds
@@ -68,10 +70,17 @@ def dispatch(todo: Sequence[RunSpec], *, reader: Reader | None = None,
     threads); 1 (default): one run a task.
 
     * ``serial``: one after another in this process (debugging; progress echoes to stderr);
-    * ``scheduler``: an existing Dask cluster at that address (its workers must see the
-      output folder at the same path; single-threaded workers use it best);
+    * ``scheduler``: an existing Dask cluster at that address, reached within
+      ``connect_timeout_s`` (its workers must see the output folder at the same path and
+      run the same code, :func:`~tigrain.sweep.cluster.check_workers`; single-threaded
+      workers use it best);
     * otherwise a local Dask cluster of ``workers`` (default: one per core, at most one per
       run) single-threaded worker processes with :data:`WORKER_ENV`.
+
+    A worker that dies takes only the runs it held: Dask gives them to another worker
+    (:mod:`tigrain.sweep.cluster`), where each resumes from its checkpoint; the row counts the
+    attempts and the worker time lost. A cluster with no worker for ``worker_wait_s`` stops
+    the sweep with a :class:`~tigrain.sweep.cluster.ClusterError`; the same call resumes it.
 
     ``on_row`` is called with each row as its run ends (e.g. to rewrite the tables). On
     KeyboardInterrupt the pending runs are cancelled and the interrupt goes on: their
@@ -105,20 +114,18 @@ def dispatch(todo: Sequence[RunSpec], *, reader: Reader | None = None,
                 finish(spec, outcome)
         return rows
 
+    import dask
     from distributed import Client, LocalCluster
 
     cluster = None
     if scheduler:
-        try:
-            client = Client(scheduler, timeout="30s")
-        except (OSError, TimeoutError) as exc:
-            raise SweepError(f"cannot connect to the Dask scheduler at '{scheduler}': "
-                             f"{exc}") from None
+        client = connect(scheduler, connect_timeout_s)
     else:
         n = max(1, min(workers or default_workers(), len(batches(todo, batch))))
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               env=dict(WORKER_ENV), dashboard_address=None,
-                               silence_logs=logging.ERROR)
+        with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   env=dict(WORKER_ENV), dashboard_address=None,
+                                   silence_logs=logging.ERROR)
         try:
             client = Client(cluster)
         except BaseException:
@@ -127,19 +134,26 @@ def dispatch(todo: Sequence[RunSpec], *, reader: Reader | None = None,
     futures: dict = {}
     try:
         if scheduler:
-            info = client.scheduler_info().get("workers", {})
+            info = client.scheduler_info(n_workers=-1).get("workers", {})
+            check_workers(client, list(info))
             threads = sorted({w.get("nthreads", 1) for w in info.values()})
+            retries = allowed_failures(client)
             progress.line(f"[sweep] cluster at {scheduler}: {len(info)} workers "
-                          f"({', '.join(map(str, threads)) or '?'} threads each)")
+                          f"({', '.join(map(str, threads)) or '?'} threads each) running this "
+                          "tigrain; a run whose worker dies goes to another "
+                          + (f"up to {retries} times" if retries is not None else
+                             "(the scheduler's allowed-failures)"))
             if any(t > 1 for t in threads):
                 progress.line("[sweep] note: workers with several threads run one tigrain run "
                               "at a time each (start them with --nthreads 1)")
+        watch = WorkerWatch(client, progress.line, wait_s=worker_wait_s,
+                            verify=bool(scheduler), on_lost=progress.worker_lost)
         for group in batches(todo, batch):
             key = f"tigrain-sweep-{group[0].run_id}-{os.getpid()}-{wallclock.time_ns()}"
             fut = client.submit(execute_batch, [make_task(s, shared_setups) for s in group],
                                 reader.readings if reader else None, key=key, pure=False)
             futures[fut] = group
-        _collect(futures, progress, finish, poll_s)
+        _collect(futures, progress, finish, poll_s, watch)
     except BaseException:
         with contextlib.suppress(Exception):
             client.cancel(list(futures))
@@ -153,8 +167,10 @@ def dispatch(todo: Sequence[RunSpec], *, reader: Reader | None = None,
     return rows
 
 
-def _collect(futures: dict, progress: SweepProgress, finish, poll_s: float) -> None:
-    """Wait for the futures, reporting starts (a run's log appears) and ends."""
+def _collect(futures: dict, progress: SweepProgress, finish, poll_s: float,
+             watch: WorkerWatch) -> None:
+    """Wait for the futures, reporting starts (a run's log appears), ends, and the workers
+    lost and joined."""
     pending = dict(futures)
     started: set[str] = set()
     logs = {s.run_id: s.log for group in futures.values() for s in group}
@@ -178,5 +194,6 @@ def _collect(futures: dict, progress: SweepProgress, finish, poll_s: float) -> N
                     progress.started(s.run_id)
         progress.tick(logs)
         if pending:
+            watch.poll()
             wallclock.sleep(poll_s)
 

@@ -42,6 +42,7 @@ class SweepProgress:
         self.total = total
         self.done = self.failed = 0
         self.running: dict[str, float] = {}
+        self.workers_lost: list[str] = []  # the addresses of the workers that died
         self.every_s = every_s
         self.last_status = wallclock.monotonic()
         self.bar = None
@@ -92,6 +93,9 @@ class SweepProgress:
         self._postfix()
         self.line(f"[sweep] {'ended' if row['status'] != 'failed' else 'failed'}    {run_id} "
                   f"after {fmt_number(wall, '.1f')} s: {what}  ({self._counts()})")
+
+    def worker_lost(self, address: str) -> None:
+        self.workers_lost.append(address)
 
     def tick(self, logs: Mapping[str, Path]) -> None:
         """Every ``every_s``: one line per running run with its log's latest line."""

@@ -35,16 +35,21 @@ SUMMARY_COLUMNS = (
 #: (the last process's, for a resumed run) and how many times the run was resumed.
 PROVENANCE_COLUMNS = ("git_commit", "git_modified", "resumes")
 #: Columns of every row besides the swept values (which come after ``run_id``).
+#: ``attempts``: the workers a run took in the sweep that ran it (more than 1: workers
+#: died under it), ``lost_time_s``: the worker time of its lost attempts.
 ROW_COLUMNS = ("run_id", "status", "error", "path", *SUMMARY_COLUMNS, "setup_damped",
-               "wall_time_s", *PROVENANCE_COLUMNS)
+               "wall_time_s", "attempts", "lost_time_s", *PROVENANCE_COLUMNS)
 
 
 def result_row(spec: RunSpec, status: str, values: Mapping[str, Any] | None = None,
-               error: str | None = None, wall_time_s: float | None = None) -> dict[str, Any]:
+               error: str | None = None, wall_time_s: float | None = None,
+               attempts: int | None = None, lost_time_s: float | None = None
+               ) -> dict[str, Any]:
     """One table row: id, swept values, status, error, path, ``values`` (:func:`readings`).
 
     The wall time is the recording's own (``run_scene``'s total: set-up, compile and load),
     else ``wall_time_s`` (for a failed run, the worker's time until the failure).
+    ``attempts`` and ``lost_time_s`` are the sweep's that ran it (None for a skipped run).
     """
     values = dict(values or {})
     error = error or values.pop("readings_error", None)
@@ -55,6 +60,8 @@ def result_row(spec: RunSpec, status: str, values: Mapping[str, Any] | None = No
     wall = values.get("wall_time_s")
     wall = wall_time_s if wall is None else wall
     row["wall_time_s"] = None if wall is None else float(wall)
+    row["attempts"] = attempts
+    row["lost_time_s"] = None if lost_time_s is None else round(float(lost_time_s), 1)
     row.update({k: values.get(k) for k in PROVENANCE_COLUMNS})
     return row
 

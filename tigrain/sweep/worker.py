@@ -10,6 +10,7 @@ completed run is read back for its table readings. Taichi is imported only here 
 from __future__ import annotations
 
 import contextlib
+import datetime
 import os
 import socket
 import sys
@@ -24,7 +25,7 @@ from ..errors import TigrainError
 from ..scene import scene_from_dict, scene_to_toml
 from .plan import RunSpec
 
-__all__ = ["WORKER_ENV", "SETUPS_FOLDER", "make_task", "execute_batch"]
+__all__ = ["WORKER_ENV", "SETUPS_FOLDER", "make_task", "execute_batch", "lost_attempts"]
 
 #: Environment of the worker processes: one thread each (the processes are the parallelism).
 #: ``TI_ENABLE_PYBUF=0``: Taichi would otherwise see the redirected ``sys.stdout`` of a run
@@ -60,6 +61,55 @@ class _LogStream:
 
     def close(self) -> None:
         self.fh.close()
+
+
+#: How a log's line opening an attempt ends: the time it started, UTC.
+_STAMP = "%Y-%m-%d %H:%M:%S.%f"
+#: The lines that end an attempt: an attempt without one was lost with its worker.
+_ENDINGS = ("completed after", "failed after", "the batch stopped")
+
+
+def _start_line(what: str) -> str:
+    """A log's line opening an attempt: what runs, where, and when (UTC)."""
+    now = datetime.datetime.now(datetime.timezone.utc).strftime(_STAMP)[:-5]
+    return f"started {what} on {socket.gethostname()} (pid {os.getpid()}) at {now} UTC\n"
+
+
+def _started_at(line: str) -> float | None:
+    """The UTC time stamp of :func:`_start_line` as seconds since the epoch (None: none)."""
+    head, sep, stamp = line.rstrip().rpartition(" at ")
+    try:
+        t = datetime.datetime.strptime(stamp.removesuffix(" UTC"), _STAMP)
+    except ValueError:
+        return None
+    return t.replace(tzinfo=datetime.timezone.utc).timestamp() if sep else None
+
+
+def lost_attempts(log: Path) -> tuple[int, float]:
+    """The attempts of a run in this sweep that its log opens and never ends (their worker
+    died: killed, preempted, out of memory), and the worker time they took, from each one's
+    start to the next one's (the last: to the log's last write). A sweep removes its runs'
+    old logs before it starts, so a log holds this sweep's attempts only."""
+    try:
+        text = log.read_text(encoding="utf-8", errors="replace")
+        last_write = log.stat().st_mtime
+    except OSError:
+        return 0, 0.0
+    attempts: list[list] = []  # [start time, ended]
+    for line in text.splitlines():
+        if line.startswith("started "):
+            attempts.append([_started_at(line), False])
+        elif attempts and line.startswith(_ENDINGS):
+            attempts[-1][1] = True
+    n, lost = 0, 0.0
+    for k, (t0, ended) in enumerate(attempts):
+        if ended:
+            continue
+        n += 1
+        t1 = attempts[k + 1][0] if k + 1 < len(attempts) else last_write
+        if t0 is not None and t1 is not None:
+            lost += max(0.0, t1 - t0)
+    return n, lost
 
 
 #: The folder, in a sweep's output folder, of the set-ups its runs share (tigrain.protocol.setups).
@@ -111,7 +161,7 @@ def _resumable_task(task: dict[str, Any]) -> bool:
         scene = scene_from_dict(tomllib.loads(task["scene_toml"]))
     except (TigrainError, tomllib.TOMLDecodeError):
         return True
-    return _resumable(Path(task["path"]), scene)
+    return _checkpoint_cycle(Path(task["path"]), scene) is not None
 
 
 class _Tee:
@@ -146,8 +196,8 @@ def _execute_together(tasks: list[dict[str, Any]], readings, in_process: bool,
     tee = _Tee(streams)
     if in_process and echo:
         tee.streams.append(sys.stderr)
-    tee.write(f"started {', '.join(ids)} as one batch of {len(tasks)} on "
-              f"{socket.gethostname()} (pid {os.getpid()})\n")
+    earlier = [lost_attempts(Path(t["log"])) for t in tasks]
+    tee.write(_start_line(f"{', '.join(ids)} as one batch of {len(tasks)}"))
     failure: Exception | None = None
     try:
         scenes = [scene_from_dict(tomllib.loads(t["scene_toml"])) for t in tasks]
@@ -183,8 +233,9 @@ def _execute_together(tasks: list[dict[str, Any]], readings, in_process: bool,
                  else [_execute_one(t, readings, in_process, echo) for t in rest])
         return again[:k] + [failed] + again[k:]
     outcomes = []
-    for run_id, path, st in zip(ids, paths, streams):
-        outcome = _read_back(_outcome(run_id, "completed", wall), path, readings)
+    for run_id, path, st, (n_lost, lost_s) in zip(ids, paths, streams, earlier):
+        outcome = _read_back(_outcome(run_id, "completed", wall, attempts=1 + n_lost,
+                                      lost_s=lost_s), path, readings)
         st.write(f"completed after {wall:.1f} s (the batch's wall time)"
                  + (f": {outcome['error']}" if outcome["error"] else "") + "\n")
         st.close()
@@ -193,10 +244,15 @@ def _execute_together(tasks: list[dict[str, Any]], readings, in_process: bool,
 
 
 def _outcome(run_id: str, status: str, wall_time_s: float | None = None,
-             error: str | None = None) -> dict[str, Any]:
-    """What a worker reports of one run (:func:`execute_batch`)."""
+             error: str | None = None, attempts: int = 1, lost_s: float = 0.0,
+             resumed_from_cycle: int | None = None) -> dict[str, Any]:
+    """What a worker reports of one run (:func:`execute_batch`): besides its status, the
+    attempts it took in this sweep (more than 1: workers died under it, :func:`lost_attempts`),
+    the worker time those lost attempts took, and the cycle it resumed from (None: from
+    the start)."""
     return {"run_id": run_id, "status": status, "error": error, "wall_time_s": wall_time_s,
-            "readings": None}
+            "readings": None, "attempts": attempts, "lost_s": lost_s,
+            "resumed_from_cycle": resumed_from_cycle}
 
 
 def _read_back(outcome: dict[str, Any], path: Path, readings) -> dict[str, Any]:
@@ -210,27 +266,32 @@ def _read_back(outcome: dict[str, Any], path: Path, readings) -> dict[str, Any]:
     return outcome
 
 
-def _resumable(path: Path, scene) -> bool:
-    """Whether the interrupted recording at ``path`` has a checkpoint of this very scene
-    (``tigrain.run.check_resume``), so that the run goes on from it."""
+def _checkpoint_cycle(path: Path, scene) -> int | None:
+    """The load cycle of the checkpoint of this very scene beside the interrupted recording
+    at ``path`` (``tigrain.run.check_resume``), from which the run goes on; None: none."""
     from ..run import check_resume
 
     if not path.exists():
-        return False
+        return None
     try:
-        saved, _, _ = check_resume(path)
+        saved, extra, _ = check_resume(path)
     except TigrainError:
-        return False
-    return scene_to_toml(saved) == scene_to_toml(scene)
+        return None
+    return int(extra["cycles_done"]) if scene_to_toml(saved) == scene_to_toml(scene) else None
 
 
 def _execute_one(task: dict[str, Any], readings, in_process: bool,
                  echo: bool) -> dict[str, Any]:
     path, log = Path(task["path"]), Path(task["log"])
     t0 = wallclock.perf_counter()
+    n_lost, lost_s = lost_attempts(log)
     stream = _LogStream(log, echo=sys.stderr if in_process and echo else None)
-    stream.write(f"started {task['run_id']} on {socket.gethostname()} (pid {os.getpid()})\n")
-    outcome = _outcome(task["run_id"], "failed")
+    stream.write(_start_line(task["run_id"]))
+    outcome = _outcome(task["run_id"], "failed", attempts=1 + n_lost, lost_s=lost_s)
+    if n_lost:
+        stream.write(f"attempt {1 + n_lost}: {n_lost} earlier attempt"
+                     f"{'s' if n_lost != 1 else ''} lost with {'their' if n_lost != 1 else 'its'}"
+                     f" worker ({lost_s:.1f} s of worker time)\n")
     try:
         scene = scene_from_dict(tomllib.loads(task["scene_toml"]))
         # The run's progress lines (a plain stream: no bar) and Taichi's banners go to the log.
@@ -238,8 +299,10 @@ def _execute_one(task: dict[str, Any], readings, in_process: bool,
                 contextlib.nullcontext() if in_process else contextlib.redirect_stdout(stream)):
             from ..run import resume_run, run_scene
 
-            if _resumable(path, scene):
-                stream.write("resuming from its checkpoint\n")
+            cycle = _checkpoint_cycle(path, scene)
+            if cycle is not None:
+                outcome["resumed_from_cycle"] = cycle
+                stream.write(f"resuming from its checkpoint (cycle {cycle})\n")
                 resume_run(path, progress=True)
             else:
                 path.unlink(missing_ok=True)  # an interrupted or stale recording: anew
