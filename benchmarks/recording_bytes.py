@@ -1,6 +1,6 @@
 """Where a recording's bytes go: each entity's chunks, as stored and uncompressed.
 
-    python -m benchmarks.recording_bytes RUN.rrd [--top 12]
+    python -m benchmarks.recording_bytes RUN.rrd [--columns N]
 
 Every chunk of the recording is read back (Rerun's ``RrdReader``), written again as one Arrow
 IPC stream (its uncompressed size) and compressed with LZ4 (about what the file stores:
@@ -9,7 +9,10 @@ contract groups them (``docs/recording.md``): the drawn frames (``/world/**``), 
 poses (``/grains/pose``), the contact openings, the scalar series on ``time`` and on
 ``cycle``, the set-up's series, the fields, and the rest (scene, properties, blueprint,
 log). Per group: chunks, rows, bytes uncompressed and after LZ4, and its share of the
-file, with the cycles the recording holds to give bytes per cycle.
+file, with the cycles the recording holds to give bytes per cycle. ``--columns N`` also
+lists the N largest columns (a component of a drawn entity, of the poses or of a group, or
+Rerun's own row ids and timelines), each written and compressed alone: what a change of
+layout could save.
 """
 
 from __future__ import annotations
@@ -44,8 +47,18 @@ def group_of(entity: str) -> str:
     return "scene, properties, blueprint, log"
 
 
-def budget(path: Path) -> tuple[dict, int]:
-    """Per group: [chunks, rows, uncompressed bytes, LZ4 bytes]; and the cycles recorded."""
+def _sizes(batch, codec) -> tuple[int, int]:
+    """(uncompressed, LZ4) bytes of a record batch written as one Arrow IPC stream."""
+    sink = pa.BufferOutputStream()
+    with pa.ipc.new_stream(sink, batch.schema) as w:
+        w.write_batch(batch)
+    buf = sink.getvalue()
+    return buf.size, len(codec.compress(buf))
+
+
+def budget(path: Path, columns: dict | None = None) -> tuple[dict, int]:
+    """Per group: [chunks, rows, uncompressed bytes, LZ4 bytes]; and the cycles recorded.
+    ``columns``, when given, gets ``{(group, column): [uncompressed, LZ4]}``."""
     codec = pa.Codec("lz4")
     out: dict[str, list[int]] = {}
     cycles = 0
@@ -55,15 +68,19 @@ def budget(path: Path) -> tuple[dict, int]:
         for store in reader.recordings():
             for chunk in reader.stream(store=store):
                 batch = chunk.to_record_batch()
-                sink = pa.BufferOutputStream()
-                with pa.ipc.new_stream(sink, batch.schema) as w:
-                    w.write_batch(batch)
-                buf = sink.getvalue()
-                g = out.setdefault(group_of(chunk.entity_path), [0, 0, 0, 0])
+                raw, lz4 = _sizes(batch, codec)
+                name = group_of(chunk.entity_path)
+                g = out.setdefault(name, [0, 0, 0, 0])
                 g[0] += 1
                 g[1] += batch.num_rows
-                g[2] += buf.size
-                g[3] += len(codec.compress(buf))
+                g[2] += raw
+                g[3] += lz4
+                part = chunk.entity_path if name.startswith("frames") else name
+                for k, field in enumerate(batch.schema if columns is not None else []):
+                    one = pa.RecordBatch.from_arrays([batch.column(k)], schema=pa.schema([field]))
+                    c = columns.setdefault((part, field.name.split(":")[-1]), [0, 0])
+                    for j, v in enumerate(_sizes(one, codec)):
+                        c[j] += v
                 if chunk.entity_path == "/cycles/settlement" and "cycle" in batch.schema.names:
                     cycles = max([cycles, *batch.column("cycle").to_pylist()])
     return out, cycles
@@ -72,8 +89,11 @@ def budget(path: Path) -> tuple[dict, int]:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("run", type=Path)
+    p.add_argument("--columns", type=int, default=0, metavar="N",
+                   help="also list the N largest columns")
     args = p.parse_args(argv)
-    groups, cycles = budget(args.run)
+    cols: dict | None = {} if args.columns > 0 else None
+    groups, cycles = budget(args.run, cols)
     size = os.path.getsize(args.run)
     total = sum(g[3] for g in groups.values())
     print(f"{args.run}: {size / 1e6:.1f} MB, {cycles} cycles"
@@ -86,6 +106,14 @@ def main(argv=None) -> int:
     print(f"| all | {sum(g[0] for g in groups.values())} | {sum(g[1] for g in groups.values())} "
           f"| {sum(g[2] for g in groups.values()) / 1e6:.2f} | {total / 1e6:.2f} | "
           f"(the file: {size / 1e6:.2f} MB, Rerun's framing and schemas included) |")
+    if cols:
+        print(f"\nThe {args.columns} largest columns (each written and compressed alone):\n")
+        print("| part | column | uncompressed MB | LZ4 MB | share of the LZ4 total |")
+        print("| --- | --- | --- | --- | --- |")
+        for (name, col), (raw, lz4) in sorted(cols.items(), key=lambda kv: -kv[1][1])[
+                :args.columns]:
+            print(f"| {name} | `{col}` | {raw / 1e6:.2f} | {lz4 / 1e6:.2f} | "
+                  f"{100 * lz4 / total:.1f} % |")
     return 0
 
 

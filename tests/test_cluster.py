@@ -10,7 +10,7 @@ and its nanny die together), then runs ``tigrain sweep`` against it:
   run ``--serial``;
 * every worker lost: the sweep says so and exits 3; the same command, with a worker
   again, resumes it;
-* a scheduler that cannot be reached, and workers that cannot import this tigrain or run
+* a scheduler lost during the sweep (exit 3), one that cannot be reached, and workers that cannot import this tigrain or run
   another version: errors that name the address and the workers, before anything runs.
 """
 
@@ -267,3 +267,20 @@ def test_workers_without_this_tigrain_are_named_before_anything_runs(hand_cluste
     assert any(f"tigrain 0.0.9 (here: tigrain {tigrain.__version__})" in ln for ln in lines), stderr
     assert "Traceback" not in stderr and "deserializ" not in stderr
     assert not list(out.glob("*.log"))  # nothing ran
+
+
+def test_a_lost_scheduler_stops_the_sweep_with_exit_3(hand_cluster, tmp_path):
+    hand_cluster.add_worker()
+    hand_cluster.wait_for_workers(1)
+    out = tmp_path / "out"
+    proc = sweep(str(QUICK_SWEEP), "--scheduler", hand_cluster.address, "-o", str(out))
+    deadline = time.monotonic() + 300
+    while not (out.exists() and list(out.glob("*.log"))) and proc.poll() is None:
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    hand_cluster.kill(hand_cluster.procs[0])  # the scheduler
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 3, stderr[-3000:]
+    assert "tigrain sweep: lost the Dask scheduler (" in stderr
+    assert "4 of 4 runs not ended; the same command resumes them" in stderr
+    assert "Traceback" not in stderr

@@ -133,7 +133,20 @@ class WorkerWatch:
         self.empty_since: float | None = None if self.workers else self.last_poll
 
     def _addresses(self) -> list[str]:
-        return list(self.client.scheduler_info(n_workers=-1).get("workers", {}))
+        if self.client.status != "running":  # the connection to the scheduler is lost
+            self.scheduler_lost(f"the client is {self.client.status}")
+        try:
+            return list(self.client.scheduler_info(n_workers=-1).get("workers", {}))
+        except Exception as exc:  # noqa: BLE001 - the scheduler is gone or out of reach
+            self.scheduler_lost(next((ln for ln in str(exc).splitlines() if ln.strip()),
+                                     type(exc).__name__))
+
+    @staticmethod
+    def scheduler_lost(reason: str):
+        """Stop the sweep: the connection to the scheduler is gone, and with it the runs
+        it held (Dask cancels them)."""
+        raise ClusterError(f"lost the Dask scheduler ({reason}); the runs not ended are left "
+                           "to resume: run the same command again once it is back")
 
     def poll(self, force: bool = False) -> None:
         now = wallclock.monotonic()

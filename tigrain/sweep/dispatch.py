@@ -10,7 +10,7 @@ import time as wallclock
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from .cluster import ALLOWED_FAILURES, WorkerWatch, allowed_failures, check_workers, connect
+from .cluster import ALLOWED_FAILURES, ClusterError, WorkerWatch, allowed_failures, check_workers, connect
 from .plan import Reader, RunSpec
 from .progress import SweepProgress
 from .table import result_row
@@ -154,7 +154,10 @@ def dispatch(todo: Sequence[RunSpec], *, reader: Reader | None = None,
                                 reader.readings if reader else None, key=key, pure=False)
             futures[fut] = group
         _collect(futures, progress, finish, poll_s, watch)
-    except BaseException:
+    except BaseException as exc:
+        if isinstance(exc, ClusterError):  # the client's own reconnect logs tracebacks
+            for name in ("distributed", "distributed.client"):
+                logging.getLogger(name).setLevel(logging.CRITICAL)
         with contextlib.suppress(Exception):
             client.cancel(list(futures))
         raise
@@ -167,6 +170,15 @@ def dispatch(todo: Sequence[RunSpec], *, reader: Reader | None = None,
     return rows
 
 
+def _first_line(fut) -> str:
+    """The first line of the error of a future that ended without a result."""
+    try:
+        fut.result(timeout=1)
+    except Exception as exc:  # noqa: BLE001 - the error is what is asked for
+        return next((ln for ln in str(exc).splitlines() if ln.strip()), type(exc).__name__)
+    return "no error"
+
+
 def _collect(futures: dict, progress: SweepProgress, finish, poll_s: float,
              watch: WorkerWatch) -> None:
     """Wait for the futures, reporting starts (a run's log appears), ends, and the workers
@@ -176,10 +188,12 @@ def _collect(futures: dict, progress: SweepProgress, finish, poll_s: float,
     logs = {s.run_id: s.log for group in futures.values() for s in group}
     while pending:
         for fut in [f for f in pending if f.done()]:
+            if fut.cancelled():  # not by this sweep: the scheduler went away
+                watch.scheduler_lost(_first_line(fut))
             group = pending.pop(fut)
             try:
                 outcomes = fut.result()
-            except Exception as exc:  # noqa: BLE001 - e.g. the worker process died
+            except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: workers died under it
                 outcomes = [{"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
                             for _ in group]
             for spec, outcome in zip(group, outcomes):
