@@ -284,3 +284,23 @@ def test_a_lost_scheduler_stops_the_sweep_with_exit_3(hand_cluster, tmp_path):
     assert "tigrain sweep: lost the Dask scheduler (" in stderr
     assert "4 of 4 runs not ended; the same command resumes them" in stderr
     assert "Traceback" not in stderr
+
+
+def test_lost_attempts_are_the_attempts_a_log_opens_and_never_ends(tmp_path):
+    """What a row's ``attempts`` and ``lost_time_s`` come from: the attempts of a run in a
+    log that open (``started ... at TIME UTC``) and never end."""
+    from tigrain.sweep.worker import lost_attempts
+
+    log = tmp_path / "r.log"
+    assert lost_attempts(log) == (0, 0.0)  # no log: nothing ran yet
+    log.write_text("started r on h (pid 1) at 2026-12-24 10:00:00.0 UTC\n[loading] cycle 1\n"
+                   "started r on h (pid 2) at 2026-12-24 10:00:07.5 UTC\n"
+                   "resuming from its checkpoint (cycle 2)\ncompleted after 3.0 s\n")
+    assert lost_attempts(log) == (1, 7.5)
+    # a batch that stopped at another run's failure ended; a killed one did not
+    log.write_text("started a, b as one batch of 2 on h (pid 1) at 2026-12-24 10:00:00.0 UTC\n"
+                   "the batch stopped at a failure of b; running again without it\n"
+                   "started a on h (pid 1) at 2026-12-24 10:00:04.0 UTC\n")
+    t_end = 1798106410.0  # 2026-12-24 10:00:10 UTC: the killed attempt's last write
+    os.utime(log, (t_end, t_end))
+    assert lost_attempts(log) == (1, 6.0)

@@ -14,7 +14,7 @@ from .cluster import ALLOWED_FAILURES, ClusterError, WorkerWatch, allowed_failur
 from .plan import Reader, RunSpec
 from .progress import SweepProgress
 from .table import result_row
-from .worker import WORKER_ENV, execute_batch, make_task
+from .worker import WORKER_ENV, execute_batch, lost_attempts, make_task
 
 __all__ = ["default_workers", "batches", "dispatch"]
 
@@ -194,8 +194,9 @@ def _collect(futures: dict, progress: SweepProgress, finish, poll_s: float,
             try:
                 outcomes = fut.result()
             except Exception as exc:  # noqa: BLE001 - e.g. KilledWorker: workers died under it
-                outcomes = [{"status": "failed", "error": f"{type(exc).__name__}: {exc}"}
-                            for _ in group]
+                outcomes = [dict(zip(("attempts", "lost_s"), lost_attempts(s.log)),
+                                 status="failed", error=f"{type(exc).__name__}: {exc}")
+                            for s in group]
             for spec, outcome in zip(group, outcomes):
                 if spec.run_id not in started:
                     started.add(spec.run_id)
