@@ -201,8 +201,12 @@ def test_quick_sweep_on_a_hand_started_cluster_survives_a_killed_worker(hand_clu
     done = sweep(*args, "--serial", "-o", str(serial), "--no-progress")
     _, err = done.communicate(timeout=600)
     assert done.returncode == 0, err[-3000:]
+    serial_rows = {r["run_id"]: r for r in rows_of(serial / "sweep.csv")}
     for rid in rows:
         assert not same_bits(out / f"{rid}.rrd", serial / f"{rid}.rrd"), rid
+        for col in ("B_m", "se_B_hac_m", "r2", "acc_harmonic_g", "acc_max_g",
+                    "contact_loss_percent", "n_cycles", "stop_reason"):  # the same table
+            assert rows[rid][col] == serial_rows[rid][col], (rid, col)
 
 
 def test_every_worker_lost_stops_the_sweep_and_the_same_command_resumes(hand_cluster,
