@@ -41,6 +41,7 @@ SCENE_KEYS: dict[str, str] = {
     "grains_count": "grains.count",
     "width_fraction": "sleeper.width_fraction",
     "cycles_planned": "load.cycles",
+    "seed": "seed",
 }
 
 READINGS = ("joint", "directional")
@@ -111,7 +112,7 @@ def summarize_run(
         units of g, ``_percent``; keys without one are counts, cycle numbers, flags, texts
         or dimensionless.
         ``path``, ``stop_reason``; the scene values of :data:`SCENE_KEYS` (``frequency_hz``,
-        ``dF_N``, ``F0_N``, ``grains_count``, ``width_fraction``, ``cycles_planned``);
+        ``dF_N``, ``F0_N``, ``grains_count``, ``width_fraction``, ``cycles_planned``, ``seed``);
         ``n_cycles`` (cycles of ``h``);
         log law: ``A_m`` (m), ``B_m`` (m per e-fold of cycles), ``se_B_m`` (classical) and
         ``se_B_hac_m`` (Newey-West) standard errors of ``B`` (m), ``r2``, ``n_min`` (first

@@ -148,3 +148,25 @@ def test_settlement_bursts_reads_a_staircase():
     assert b["max_rise_mm"] == pytest.approx(3.0 + 17 * 0.01)
     with pytest.raises(ValueError, match="no increments"):
         bursts(h[:1], 0.05, 20)
+
+
+def test_map_explains_finds_the_variable_that_sets_b():
+    """``benchmarks/map_explains.py`` on a map whose B is set by the peak load alone (a
+    step at 2 kN) while the acceleration rises with frequency inside each load: the load's
+    step fits exactly and predicts a bed left out exactly; the acceleration's does not."""
+    from benchmarks.map_explains import scores
+
+    rows = []
+    for seed in (1, 2, 3):
+        for dF in (500.0, 1000.0, 1500.0, 2000.0, 2500.0):
+            for k, f in enumerate((20.0, 30.0, 40.0)):
+                load = 500.0 + dF
+                rows.append({"B": 1e-3 * (3.0 if load >= 2000.0 else 0.5) + 1e-6 * seed,
+                             "acc": 1e-4 * dF * (1 + k), "load": load, "seed": seed,
+                             "width_fraction": 0.5})
+    by_model = {t["model"]: t for t in scores(rows)}
+    assert by_model["peak load"]["r2"] > 0.999 and by_model["peak load"]["cv_rms_mm"] < 0.01
+    assert "step at 1.75 kN: 0.50 / 3.00 mm" in by_model["peak load"]["fit"]
+    assert by_model["acceleration"]["r2"] < 0.9 and by_model["acceleration"]["cv_rms_mm"] > 0.3
+    assert by_model["both"]["r2"] >= by_model["peak load"]["r2"] - 1e-12
+    assert by_model["both"]["aic"] > by_model["peak load"]["aic"]  # two parameters for nothing
