@@ -60,8 +60,10 @@ def polygon_shapes(n: int, rng: np.random.Generator, vmax: int = 7) -> tuple[np.
     return verts, nverts
 
 
-def write_run(path: Path, *, schema_version: int = tigrain.SCHEMA_VERSION, n_frames: int = 6, seed: int = 0) -> dict:
-    """Write a synthetic run covering every contract entity; return what was logged."""
+def write_run(path: Path, *, schema_version: int = tigrain.SCHEMA_VERSION, n_frames: int = 6, seed: int = 0,
+              footer: bool = True) -> dict:
+    """Write a synthetic run covering every contract entity; return what was logged.
+    ``footer=False``: closed without the rewrite (compaction and footer) of a completed run."""
     rng = np.random.default_rng(seed)
     verts, nverts = polygon_shapes(N_GRAINS, rng)
     frames_t = np.linspace(-0.02, 0.05, n_frames)
@@ -110,6 +112,8 @@ def write_run(path: Path, *, schema_version: int = tigrain.SCHEMA_VERSION, n_fra
         rec.set_property("final_settlement", 1.25e-4)
         rec.set_property("fit.B", [0.1, 0.2])
         recording_id = rec.recording_id
+        if not footer:
+            rec.close(footer=False)
     return dict(
         verts=verts, nverts=nverts, frames_t=frames_t, pos=pos, ang=ang, value=value, count=count,
         sleeper_y=sleeper_y, contacts=contacts, t=t, series=series, cycles_n=cycles_n, cycles=cycles,
@@ -683,3 +687,37 @@ def test_expected_bytes_is_the_main_jobs_measured_budget():
     quiet = dataclasses.replace(main, record=dataclasses.replace(main.record, openings=False))
     assert expected_bytes(fewer) < 0.5 * expected_bytes(main)
     assert 0.75 * expected_bytes(main) < expected_bytes(quiet) < 0.85 * expected_bytes(main)
+
+
+def test_a_completed_recording_is_compacted_with_every_value_kept(tmp_path):
+    """The rewrite at a completed run's end (tigrain.io.rrd.RrdFile.add_footer) merges the
+    many small chunks of the flushes into fewer, and every entity reads back the same."""
+    import warnings
+
+    import rerun as rr
+    from test_determinism import _equal
+
+    def chunks(path):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            reader = rr.chunk.RrdReader(path)
+            return sum(1 for store in reader.recordings() for _ in reader.stream(store=store))
+
+    plain, compact = tmp_path / "plain.rrd", tmp_path / "compact.rrd"
+    write_run(plain, n_frames=40, footer=False)
+    write_run(compact, n_frames=40)
+    assert chunks(compact) < chunks(plain)  # (the bytes it saves: docs/recording.md)
+    assert compact.read_bytes()[-16:].find(b"RRF2FOOT") >= 0  # and it has the footer
+    a, b = load_run(plain), load_run(compact)
+    assert a.entities() == b.entities()
+    for entity in a.entities():
+        for timeline in a.timelines(entity) or [None]:
+            if timeline == "time" and entity.startswith(("/sleeper", "/contacts/count",
+                                                         "/contacts/permanent", "/energy")):
+                assert _equal(a.series(entity), b.series(entity)), entity
+    assert _equal(a.grain_frames(), b.grain_frames())
+    assert _equal(a.openings(), b.openings())
+    assert _equal(a.cycle_series("/cycles/settlement"), b.cycle_series("/cycles/settlement"))
+    assert _equal(a.drawn_grain_outlines(), b.drawn_grain_outlines())
+    assert _equal(a.contact_frames(), b.contact_frames())
+    assert a.summary == b.summary and a.scene_toml == b.scene_toml

@@ -59,8 +59,10 @@ def check_output_path(path: str | os.PathLike[str]) -> Path:
 #: Length of the header every ``.rrd`` stream starts with: ``RRF2``, SDK version, options.
 RRD_HEADER_BYTES = 12
 
-#: A completed recording up to this size is rewritten once with Rerun's footer (its index).
-FOOTER_MAX_BYTES = 256 * 1024 * 1024
+#: A completed recording up to this size is rewritten once, compacted and with Rerun's footer
+#: (its index); the rewrite holds about 4 times the file in memory (the main job's 323 MB:
+#: 1.2 GB at its peak, 3.3 s).
+FOOTER_MAX_BYTES = 384 * 1024 * 1024
 
 
 def check_append_path(path: str | os.PathLike[str], keep: int) -> Path:
@@ -213,10 +215,12 @@ class RrdFile:
     def add_footer(self, recording_id: str, start_time_ns: int) -> bool:
         """Rewrite the closed file as one stream ending in Rerun's footer; False if skipped.
 
-        The chunks are read back and encoded again in one go (in memory, so only up to
-        :data:`FOOTER_MAX_BYTES`), written beside the file and renamed over it: the file is
-        whole at every moment. Skipped, keeping the file as it is, when the folder has less
-        free space than twice the file or anything goes wrong.
+        The chunks are read back, compacted (Rerun's own merging of small chunks into larger
+        ones, its ``LIVE`` profile: the same rows, fewer and larger chunks) and encoded again
+        in one go (in memory, so only up to :data:`FOOTER_MAX_BYTES`), written beside the
+        file and renamed over it: the file is whole at every moment. Skipped, keeping the
+        file as it is, when the folder has less free space than twice the file or anything
+        goes wrong.
         """
         import resource
 
@@ -239,7 +243,9 @@ class RrdFile:
                 rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
                 stream = rec.binary_stream()
                 rec.send_blueprint(make_blueprint(), make_active=False, make_default=True)
-                for chunk in reader.stream(store=store):
+                compacted = reader.stream(store=store).collect(
+                    optimize=rr.chunk.OptimizationProfile.LIVE)
+                for chunk in compacted.stream():
                     rec.send_chunks(chunk)
                 rec.send_recording_start_time_nanos(start_time_ns)
                 blob = stream.read(flush=True)
