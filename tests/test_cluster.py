@@ -308,3 +308,29 @@ def test_lost_attempts_are_the_attempts_a_log_opens_and_never_ends(tmp_path):
     t_end = 1798106410.0  # 2026-12-24 10:00:10 UTC: the killed attempt's last write
     os.utime(log, (t_end, t_end))
     assert lost_attempts(log) == (1, 6.0)
+
+
+def test_a_run_its_killed_worker_had_finished_is_not_run_again(tmp_path):
+    """A worker that dies after closing a recording (say, killed for memory in the rewrite
+    at its end) leaves a finished recording and a log whose attempt never ended: the task
+    given again reads the recording instead of running it again."""
+    from analysis.readings import READER
+    from tigrain.sweep import execute_batch, load_sweep, make_task, plan
+
+    shutil.copy(QUICK_SCENE, tmp_path / "quick.toml")
+    path = tmp_path / "one.toml"
+    path.write_text('scene = "quick.toml"\n[[runs]]\nid = "done"\n', encoding="utf-8")
+    out = tmp_path / "out"
+    proc = sweep(str(path), "--serial", "-o", str(out), "--cycles", "1", "--no-progress")
+    _, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 0, stderr[-3000:]
+    (spec,) = plan(load_sweep(path), out, cycles=1, reader=READER)
+    assert spec.finished
+    rrd, log = out / "done.rrd", out / "done.log"
+    before = rrd.stat().st_mtime_ns, rrd.read_bytes()
+    log.write_text("started done on h (pid 1) at 2026-12-24 10:00:00.0 UTC\n", encoding="utf-8")
+    (outcome,) = execute_batch([make_task(spec)], READER, in_process=True, echo=False)
+    assert outcome["status"] == "completed" and outcome["attempts"] == 2
+    assert outcome["readings"]["n_cycles"] == 1
+    assert (rrd.stat().st_mtime_ns, rrd.read_bytes()) == before  # not written again
+    assert "an earlier attempt had finished the recording (attempt 2" in log.read_text()

@@ -21,7 +21,7 @@ from pathlib import Path
 import rerun as rr
 
 from ..errors import RecordingError
-from .schema import APPLICATION_ID
+from .schema import APPLICATION_ID, PATH_STATUS, PROPERTIES_PATH
 from .style import make_blueprint
 
 __all__ = ["RRD_HEADER_BYTES", "FOOTER_MAX_BYTES", "RrdFile", "check_output_path",
@@ -61,7 +61,7 @@ RRD_HEADER_BYTES = 12
 
 #: A completed recording up to this size is rewritten once, compacted and with Rerun's footer
 #: (its index); the rewrite holds about 4 times the file in memory (the main job's 323 MB:
-#: 1.2 GB at its peak, 3.3 s).
+#: 1.4 GB at its peak, 3 to 7 s).
 FOOTER_MAX_BYTES = 384 * 1024 * 1024
 
 
@@ -113,6 +113,22 @@ def rrd_messages(blob: bytes, header: bytes | None = None) -> bytes:
     if off != len(blob):
         raise RecordingError("Rerun produced an encoded stream that ends inside a message")
     return blob[RRD_HEADER_BYTES:off]
+
+
+def _compacted(chunks: list) -> list:
+    """A recording's chunks compacted (Rerun's ``LIVE`` profile) with its properties and
+    status where the run wrote them: the static chunks written before the first data on a
+    timeline first, as they were (a file cut short still says what it is), the later
+    properties and the status last (a file cut short anywhere before its end never reads
+    as finished). Only the data between are merged."""
+    def meta(chunk) -> bool:
+        return chunk.entity_path.startswith((PROPERTIES_PATH, PATH_STATUS))
+
+    k = next((i for i, c in enumerate(chunks) if not c.is_static), len(chunks))
+    data = [c for c in chunks[k:] if not meta(c)]
+    store = rr.chunk.LazyChunkStream.from_iter(data).collect(
+        optimize=rr.chunk.OptimizationProfile.LIVE)
+    return chunks[:k] + list(store.stream()) + [c for c in chunks[k:] if meta(c)]
 
 
 class RrdFile:
@@ -216,8 +232,9 @@ class RrdFile:
         """Rewrite the closed file as one stream ending in Rerun's footer; False if skipped.
 
         The chunks are read back, compacted (Rerun's own merging of small chunks into larger
-        ones, its ``LIVE`` profile: the same rows, fewer and larger chunks) and encoded again
-        in one go (in memory, so only up to :data:`FOOTER_MAX_BYTES`), written beside the
+        ones, its ``LIVE`` profile: the same rows, fewer and larger chunks; the properties
+        and ``/run/status`` stay where they were, :func:`_compacted`) and encoded again in
+        one go (in memory, so only up to :data:`FOOTER_MAX_BYTES`), written beside the
         file and renamed over it: the file is whole at every moment. Skipped, keeping the
         file as it is, when the folder has less free space than twice the file or anything
         goes wrong.
@@ -243,9 +260,7 @@ class RrdFile:
                 rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
                 stream = rec.binary_stream()
                 rec.send_blueprint(make_blueprint(), make_active=False, make_default=True)
-                compacted = reader.stream(store=store).collect(
-                    optimize=rr.chunk.OptimizationProfile.LIVE)
-                for chunk in compacted.stream():
+                for chunk in _compacted(list(reader.stream(store=store))):
                     rec.send_chunks(chunk)
                 rec.send_recording_start_time_nanos(start_time_ns)
                 blob = stream.read(flush=True)

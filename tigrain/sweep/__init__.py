@@ -16,7 +16,7 @@ The stages, a module each:
 
 from .cluster import ClusterError, check_workers, code_identity, connect
 from .dispatch import batches, default_workers, dispatch
-from .plan import Reader, RunSpec, check_recording, plan
+from .plan import Reader, RunSpec, check_recording, plan, recording_state
 from .progress import SweepProgress
 from .spec import ID_NAMES, PROCESS_KEYS, Sweep, SweepError, check_key, expand, load_sweep, run_id
 from .table import (PROVENANCE_COLUMNS, ROW_COLUMNS, SUMMARY_COLUMNS, format_rows, result_row,
@@ -25,7 +25,7 @@ from .worker import SETUPS_FOLDER, WORKER_ENV, execute_batch, make_task
 
 __all__ = [
     "SweepError", "Sweep", "Reader", "RunSpec", "load_sweep", "check_key", "expand", "plan",
-    "run_id", "check_recording", "result_row", "skipped_rows", "ROW_COLUMNS",
+    "run_id", "check_recording", "recording_state", "result_row", "skipped_rows", "ROW_COLUMNS",
     "SUMMARY_COLUMNS", "PROVENANCE_COLUMNS", "write_tables", "format_rows", "execute_batch",
     "make_task", "batches", "dispatch", "SweepProgress", "WORKER_ENV", "SETUPS_FOLDER",
     "default_workers", "short_error", "ID_NAMES", "PROCESS_KEYS", "ClusterError", "connect",

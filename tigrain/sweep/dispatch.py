@@ -108,7 +108,7 @@ def dispatch(todo: Sequence[RunSpec], *, reader: Reader | None = None,
             for spec in group:
                 progress.started(spec.run_id)
             outcomes = execute_batch([make_task(s, shared_setups) for s in group],
-                                     reader.readings if reader else None, in_process=True,
+                                     reader, in_process=True,
                                      echo=progress.enabled)
             for spec, outcome in zip(group, outcomes):
                 finish(spec, outcome)
@@ -151,7 +151,7 @@ def dispatch(todo: Sequence[RunSpec], *, reader: Reader | None = None,
         for group in batches(todo, batch):
             key = f"tigrain-sweep-{group[0].run_id}-{os.getpid()}-{wallclock.time_ns()}"
             fut = client.submit(execute_batch, [make_task(s, shared_setups) for s in group],
-                                reader.readings if reader else None, key=key, pure=False)
+                                reader, key=key, pure=False)
             futures[fut] = group
         _collect(futures, progress, finish, poll_s, watch)
     except BaseException as exc:

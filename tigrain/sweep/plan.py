@@ -132,17 +132,22 @@ def check_recording(spec: RunSpec, reader: Reader):
     interrupted, killed or failed run, ``"made with other values ..."``, ``"unreadable
     recording ..."``) and the readings are None.
     """
-    if not spec.path.exists():
+    return recording_state(spec.path, spec.scene, reader)
+
+
+def recording_state(path: Path, scene: Scene, reader: Reader):
+    """:func:`check_recording` of the recording at ``path`` for ``scene``."""
+    if not path.exists():
         return "new", None
     try:  # the static part decides; only a finished run is read whole (for its readings)
-        facts = reader.static(spec.path)
+        facts = reader.static(path)
     except Exception as exc:  # noqa: BLE001 - any unreadable file is rerun
         return f"unreadable recording ({type(exc).__name__}: {exc})", None
     if not facts["ok"]:
         reason = facts["stop_reason"] or "never closed (killed?)"
         return f"not finished before ({reason})", None
     recorded = facts["scene"]
-    asked = scene_to_flat(spec.scene)
+    asked = scene_to_flat(scene)
     defaults = scene_to_flat(Scene())
     # A key the recording lacks was added to tigrain after it was made: at its default the
     # run is the same one (defaults keep the earlier behaviour), so only other values count.
@@ -155,6 +160,6 @@ def check_recording(spec: RunSpec, reader: Reader):
         return (f"made with other values ({k}: {recorded.get(k)!r} recorded, "
                 f"{asked.get(k)!r} asked{more})"), None
     try:
-        return "finished", reader.readings(spec.path)
+        return "finished", reader.readings(path)
     except Exception as exc:  # noqa: BLE001 - any unreadable file is rerun
         return f"unreadable recording ({type(exc).__name__}: {exc})", None

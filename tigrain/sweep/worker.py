@@ -23,7 +23,7 @@ from typing import Any, Callable
 
 from ..errors import TigrainError
 from ..scene import scene_from_dict, scene_to_toml
-from .plan import RunSpec
+from .plan import Reader, RunSpec, recording_state
 
 __all__ = ["WORKER_ENV", "SETUPS_FOLDER", "make_task", "execute_batch", "lost_attempts"]
 
@@ -124,8 +124,7 @@ def make_task(spec: RunSpec, shared_setups: bool = True) -> dict[str, Any]:
             "setups": None if setups is None else str(setups)}
 
 
-def execute_batch(tasks: list[dict[str, Any]],
-                  readings: Callable[[Path], dict[str, Any]] | None = None,
+def execute_batch(tasks: list[dict[str, Any]], reader: Reader | None = None,
                   in_process: bool = False, echo: bool = True) -> list[dict[str, Any]]:
     """Run the tasks (each a run of :func:`_task`) in this process; one outcome dict each.
 
@@ -135,7 +134,12 @@ def execute_batch(tasks: list[dict[str, Any]],
     ``echo``, copies the progress lines to stderr as well. A run that raises is caught and
     reported as ``{"status": "failed", "error": ...}`` with its traceback in the log, so one
     failure never stops the others. The outcome of a completed run carries its table readings
-    (``readings(path)``, a :class:`~tigrain.sweep.plan.Reader`'s; None: not read back).
+    (``reader.readings(path)``; no ``reader``: not read back).
+
+    A task whose recording an earlier attempt already finished (its worker died after
+    closing it, e.g. killed for memory in the rewrite at the end) is not run again: the
+    ``reader`` finds it finished (:func:`~tigrain.sweep.plan.recording_state`) and its
+    outcome is read from it.
 
     Batching: a batch holds runs sharing one compile key (:func:`tigrain.scene.compile_key`,
     :func:`batches`). Several fresh runs go as the scenes of one Simulation
@@ -144,14 +148,45 @@ def execute_batch(tasks: list[dict[str, Any]],
     if not in_process:
         for k, v in WORKER_ENV.items():  # an existing cluster's workers may not have them
             os.environ.setdefault(k, v)
+    readings = reader.readings if reader is not None else None
     with _PROCESS_LOCK:
-        fresh = [t for t in tasks if not _resumable_task(t)] if len(tasks) > 1 else []
-        outcomes = {t["run_id"]: _execute_one(t, readings, in_process, echo)
-                    for t in tasks if t not in fresh or len(fresh) == 1}
+        outcomes = {}
+        for t in tasks:
+            done = _finished_earlier(t, reader)
+            if done is not None:
+                outcomes[t["run_id"]] = done
+        todo = [t for t in tasks if t["run_id"] not in outcomes]
+        fresh = [t for t in todo if not _resumable_task(t)] if len(todo) > 1 else []
+        outcomes.update({t["run_id"]: _execute_one(t, readings, in_process, echo)
+                         for t in todo if t not in fresh or len(fresh) == 1})
         if len(fresh) > 1:
             outcomes.update(zip([t["run_id"] for t in fresh],
                                 _execute_together(fresh, readings, in_process, echo)))
         return [outcomes[t["run_id"]] for t in tasks]
+
+
+def _finished_earlier(task: dict[str, Any], reader: Reader | None) -> dict[str, Any] | None:
+    """The outcome of a task whose recording an earlier attempt of this sweep finished
+    (the sweep planned it unfinished, so no other could have); None: it is to run."""
+    path, log = Path(task["path"]), Path(task["log"])
+    if reader is None or not path.exists():
+        return None
+    try:
+        scene = scene_from_dict(tomllib.loads(task["scene_toml"]))
+    except (TigrainError, tomllib.TOMLDecodeError):
+        return None
+    state, values = recording_state(path, scene, reader)
+    if state != "finished":
+        return None
+    n_lost, lost_s = lost_attempts(log)
+    outcome = _outcome(task["run_id"], "completed", attempts=1 + n_lost, lost_s=lost_s)
+    outcome["readings"] = values
+    stream = _LogStream(log)
+    stream.write(_start_line(task["run_id"]))
+    stream.write(f"completed after 0.0 s: an earlier attempt had finished the recording "
+                 f"(attempt {1 + n_lost}; {lost_s:.1f} s of worker time lost)\n")
+    stream.close()
+    return outcome
 
 
 def _resumable_task(task: dict[str, Any]) -> bool:
