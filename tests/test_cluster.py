@@ -10,8 +10,11 @@ and its nanny die together), then runs ``tigrain sweep`` against it:
   run ``--serial``;
 * every worker lost: the sweep says so and exits 3; the same command, with a worker
   again, resumes it;
-* a scheduler lost during the sweep (exit 3), one that cannot be reached, and workers that cannot import this tigrain or run
-  another version: errors that name the address and the workers, before anything runs.
+* a scheduler lost during the sweep (exit 3), one that cannot be reached, and workers that
+  cannot import this tigrain or run another version: errors that name the address and the
+  workers, before anything runs;
+* the attempts a log opens and never ends, and a run whose killed worker had finished its
+  recording, read rather than run again.
 """
 
 from __future__ import annotations

@@ -25,9 +25,11 @@ import time as wallclock
 from pathlib import Path
 
 from ..errors import TigrainError
+from .table import short_error
 
-__all__ = ["ClusterError", "ALLOWED_FAILURES", "connect", "code_identity", "check_workers", "allowed_failures",
-           "WorkerWatch"]
+__all__ = ["ClusterError", "ALLOWED_FAILURES", "connect", "code_identity", "check_workers",
+           "allowed_failures", "reason", "WorkerWatch"]
+
 
 class ClusterError(TigrainError):
     """The Dask cluster cannot run the sweep: unreachable, workers with other code, or no
@@ -40,6 +42,11 @@ class ClusterError(TigrainError):
 ALLOWED_FAILURES = 3
 
 
+def reason(exc: BaseException) -> str:
+    """An error in one line: its text's first non-empty line, else its type's name."""
+    return short_error(str(exc)) or type(exc).__name__
+
+
 def connect(address: str, timeout_s: float = 30.0):
     """A client of the Dask scheduler at ``address``; a one-line :class:`ClusterError` naming
     the address when it cannot be reached within ``timeout_s``."""
@@ -48,10 +55,8 @@ def connect(address: str, timeout_s: float = 30.0):
     try:
         return Client(address, timeout=f"{timeout_s}s")
     except (OSError, TimeoutError, ValueError) as exc:
-        reason = next((ln.strip() for ln in str(exc).splitlines() if ln.strip()),
-                      type(exc).__name__)
         raise ClusterError(f"cannot reach the Dask scheduler at '{address}' within "
-                         f"{timeout_s:g} s: {reason}") from None
+                           f"{timeout_s:g} s: {reason(exc)}") from None
 
 
 def _source_digest(*packages: str) -> str:
@@ -93,8 +98,7 @@ def check_workers(client, addresses: list[str] | None = None) -> dict[str, dict[
     bad = []
     for worker, identity in sorted(found.items()):
         if isinstance(identity, BaseException):
-            first = str(identity).splitlines()[0] if str(identity) else type(identity).__name__
-            bad.append(f"  {worker}: cannot run tigrain ({first}); install this tigrain "
+            bad.append(f"  {worker}: cannot run tigrain ({reason(identity)}); install this tigrain "
                        "there (pip install -e . in the same checkout)")
         elif identity != here:
             diff = {k: v for k, v in identity.items() if here.get(k) != v}
@@ -138,8 +142,7 @@ class WorkerWatch:
         try:
             return list(self.client.scheduler_info(n_workers=-1).get("workers", {}))
         except Exception as exc:  # noqa: BLE001 - the scheduler is gone or out of reach
-            self.scheduler_lost(next((ln for ln in str(exc).splitlines() if ln.strip()),
-                                     type(exc).__name__))
+            self.scheduler_lost(reason(exc))
 
     @staticmethod
     def scheduler_lost(reason: str):

@@ -10,7 +10,8 @@ import time as wallclock
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from .cluster import ALLOWED_FAILURES, ClusterError, WorkerWatch, allowed_failures, check_workers, connect
+from .cluster import (ALLOWED_FAILURES, ClusterError, WorkerWatch, allowed_failures,
+                      check_workers, connect, reason)
 from .plan import Reader, RunSpec
 from .progress import SweepProgress
 from .table import result_row
@@ -175,7 +176,7 @@ def _first_line(fut) -> str:
     try:
         fut.result(timeout=1)
     except Exception as exc:  # noqa: BLE001 - the error is what is asked for
-        return next((ln for ln in str(exc).splitlines() if ln.strip()), type(exc).__name__)
+        return reason(exc)
     return "no error"
 
 

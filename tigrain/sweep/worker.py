@@ -19,7 +19,7 @@ import time as wallclock
 import tomllib
 import traceback
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from ..errors import TigrainError
 from ..scene import scene_from_dict, scene_to_toml
@@ -77,7 +77,7 @@ def _start_line(what: str) -> str:
 
 def _started_at(line: str) -> float | None:
     """The UTC time stamp of :func:`_start_line` as seconds since the epoch (None: none)."""
-    head, sep, stamp = line.rstrip().rpartition(" at ")
+    _, sep, stamp = line.rstrip().rpartition(" at ")
     try:
         t = datetime.datetime.strptime(stamp.removesuffix(" UTC"), _STAMP)
     except ValueError:
@@ -279,15 +279,14 @@ def _execute_together(tasks: list[dict[str, Any]], readings, in_process: bool,
 
 
 def _outcome(run_id: str, status: str, wall_time_s: float | None = None,
-             error: str | None = None, attempts: int = 1, lost_s: float = 0.0,
-             resumed_from_cycle: int | None = None) -> dict[str, Any]:
+             error: str | None = None, attempts: int = 1, lost_s: float = 0.0
+             ) -> dict[str, Any]:
     """What a worker reports of one run (:func:`execute_batch`): besides its status, the
-    attempts it took in this sweep (more than 1: workers died under it, :func:`lost_attempts`),
-    the worker time those lost attempts took, and the cycle it resumed from (None: from
-    the start)."""
+    attempts it took in this sweep (more than 1: workers died under it, :func:`lost_attempts`)
+    and the worker time those lost attempts took. (Where it resumed from is in its log and,
+    ``processes.from_cycle``, in its recording's provenance.)"""
     return {"run_id": run_id, "status": status, "error": error, "wall_time_s": wall_time_s,
-            "readings": None, "attempts": attempts, "lost_s": lost_s,
-            "resumed_from_cycle": resumed_from_cycle}
+            "readings": None, "attempts": attempts, "lost_s": lost_s}
 
 
 def _read_back(outcome: dict[str, Any], path: Path, readings) -> dict[str, Any]:
@@ -336,7 +335,6 @@ def _execute_one(task: dict[str, Any], readings, in_process: bool,
 
             cycle = _checkpoint_cycle(path, scene)
             if cycle is not None:
-                outcome["resumed_from_cycle"] = cycle
                 stream.write(f"resuming from its checkpoint (cycle {cycle})\n")
                 resume_run(path, progress=True)
             else:
