@@ -20,33 +20,22 @@ message; ``Run.truncated`` says so.
 from __future__ import annotations
 
 import os
-import struct
-import tempfile
-import warnings
-import weakref
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.compute as pc
-import rerun as rr
 
-from tigrain.io.schema import (APPLICATION_ID, CYCLE_PATHS, DRAWN_PATHS, LIST_COMPONENT_TYPE,
-                               NONE_KEYS_COMPONENT, PATH_FIELDS, PATH_LOG, PATH_OPENINGS,
-                               PATH_POSE, PATH_SCENE, PATH_SHAPE, PATH_SLEEPER, PATH_WALLS,
+from tigrain.io.schema import (APPLICATION_ID, CYCLE_PATHS, DRAWN_PATHS, PATH_FIELDS, PATH_LOG, PATH_OPENINGS,
+                               PATH_PAIRS, PATH_POSE, PATH_SCENE, PATH_SHAPE, PATH_SLEEPER, PATH_WALLS,
                                PATH_CONTACTS, PATH_GRAINS, PROPERTIES_PATH, RESERVED_PROPERTIES,
                                SAMPLE_PATHS, SUPPORTED_SCHEMA_VERSIONS, TIMELINE_CYCLE,
                                TIMELINE_TIME)
 
-_ROW_ID = "rerun.controls.RowId"
-_SCALARS = "Scalars:scalars"
-
-
-class RecordingReadError(ValueError):
-    """A file that is not a readable tigrain recording, or one of a schema version this reader does not know."""
+from ._chunks import (_ROW_ID, RecordingReadError, _as_numpy, _merge_static, _plain, _plain_dict,
+                      _Source, _Temporal)
 
 
 @dataclass(frozen=True)
@@ -72,202 +61,6 @@ class LogEntry:
     t: float | None
     level: str
     text: str
-
-
-# ---------------------------------------------------------------------------------------------
-# Low-level file access
-# ---------------------------------------------------------------------------------------------
-
-
-def _complete_prefix(path: Path) -> int | None:
-    """Byte length of the complete messages of an ``.rrd`` whose tail is cut off; None if not cut.
-
-    RRD framing: a 12-byte stream header (``RRF2`` + version + options), then messages of a
-    16-byte header (kind u64, payload length u64, little-endian) and the payload; kind 0 ends a
-    stream (a footer follows).
-    """
-    size = path.stat().st_size
-    with open(path, "rb") as f:
-        head = f.read(12)
-        if len(head) < 12 or not head.startswith(b"RRF"):
-            return None
-        off = 12
-        while off < size:
-            f.seek(off)
-            hdr = f.read(16)
-            if len(hdr) < 16:
-                return off
-            kind, length = struct.unpack("<QQ", hdr)
-            if off + 16 + length > size:
-                return off
-            if kind == 0:
-                return None  # end of stream reached: nothing is cut off
-            off += 16 + length
-    return None
-
-
-class _Source:
-    """An ``.rrd`` opened for reading, repaired into a temporary copy when its tail is cut off."""
-
-    def __init__(self, path: Path):
-        self.path = path
-        self.truncated = False
-        self.read_path = path
-        if not path.exists():
-            raise FileNotFoundError(f"recording '{path}' does not exist")
-        if path.is_dir():
-            raise RecordingReadError(f"'{path}' is a folder, not a recording (use load_runs for a folder)")
-        with open(path, "rb") as f:
-            magic = f.read(4)
-        if not magic.startswith(b"RRF"):
-            raise RecordingReadError(f"'{path}' is not a Rerun recording (.rrd): it does not start with an RRD header")
-        try:
-            self.reader, self.store = self._open(path)
-        except RuntimeError as exc:
-            cut = _complete_prefix(path)
-            if cut is None or cut <= 12:
-                raise RecordingReadError(f"'{path}' is not a readable Rerun recording: {exc}") from exc
-            tmp = tempfile.NamedTemporaryFile(prefix="tigrain-", suffix=".rrd", delete=False)
-            with open(path, "rb") as f, tmp:
-                remaining = cut
-                while remaining > 0:
-                    block = f.read(min(remaining, 1 << 24))
-                    if not block:
-                        break
-                    tmp.write(block)
-                    remaining -= len(block)
-            self.read_path = Path(tmp.name)
-            self._cleanup = weakref.finalize(self, os.unlink, tmp.name)
-            self.truncated = True
-            try:
-                self.reader, self.store = self._open(self.read_path)
-            except RuntimeError as exc2:
-                raise RecordingReadError(f"'{path}' is not a readable Rerun recording: {exc2}") from exc2
-
-    @staticmethod
-    def _open(path: Path) -> tuple[Any, Any]:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # "no footer" warning for files of killed runs
-            reader = rr.chunk.RrdReader(path)
-            stores = reader.recordings()
-        if not stores:
-            raise RecordingReadError(f"'{path}' holds no recording (only blueprints?)")
-        return reader, stores[0]
-
-    def chunks(self, *, content: str | None = None, is_static: bool | None = None) -> Iterable[Any]:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            stream = self.reader.stream(store=self.store)
-            if content is not None or is_static is not None:
-                stream = stream.filter(content=content, is_static=is_static)
-            yield from stream
-
-
-def _data_columns(batch: pa.RecordBatch) -> list[pa.Field]:
-    return [f for f in batch.schema if (f.metadata or {}).get(b"rerun:kind") == b"data"]
-
-
-def _index_columns(batch: pa.RecordBatch) -> list[str]:
-    return [f.name for f in batch.schema if (f.metadata or {}).get(b"rerun:kind") == b"index"]
-
-
-def _merge_static(batches: Sequence[pa.RecordBatch]) -> dict[str, tuple[Any, pa.Field]]:
-    """Component -> (last non-null list value, field) over all static rows, in write (RowId) order."""
-    rows: list[tuple[bytes, str, Any, pa.Field]] = []
-    for b in batches:
-        row_ids = b.column(_ROW_ID).to_pylist()
-        for f in _data_columns(b):
-            col = b.column(f.name)
-            for k in range(b.num_rows):
-                if col[k].is_valid:
-                    rows.append((row_ids[k], f.name, col[k], f))
-    rows.sort(key=lambda r: r[0])
-    out: dict[str, tuple[Any, pa.Field]] = {}
-    for _, name, value, f in rows:
-        out[name] = (value, f)
-    return out
-
-
-def _plain(value: Any, f: pa.Field) -> Any:
-    """A static component's list value as a Python value (scalar unless tagged as a list)."""
-    items = value.as_py()
-    ctype = (f.metadata or {}).get(b"rerun:component_type", b"").decode()
-    if ctype == LIST_COMPONENT_TYPE:
-        return list(items)
-    if isinstance(items, list) and len(items) == 1:
-        return items[0]
-    return items
-
-
-def _plain_dict(merged: dict[str, tuple[Any, pa.Field]]) -> dict[str, Any]:
-    out = {name: _plain(v, f) for name, (v, f) in merged.items() if name != NONE_KEYS_COMPONENT}
-    if NONE_KEYS_COMPONENT in merged:
-        for key in merged[NONE_KEYS_COMPONENT][0].as_py():
-            out[key] = None
-    return out
-
-
-def _as_numpy(value: Any, dtype: Any) -> np.ndarray:
-    arr = value.values if hasattr(value, "values") else pa.array(value.as_py())
-    return np.asarray(arr.to_numpy(zero_copy_only=False), dtype=dtype)
-
-
-class _Temporal:
-    """The rows of one temporal entity, concatenated and sorted by one index."""
-
-    def __init__(self, path: str, batches: Sequence[pa.RecordBatch], index: str):
-        usable = [b for b in batches if index in b.schema.names]
-        if not usable:
-            raise KeyError(f"entity '{path}' has no rows on timeline '{index}'")
-        table = pa.concat_tables([pa.Table.from_batches([b]) for b in usable], promote_options="default")
-        ids = np.asarray(table.column(_ROW_ID).combine_chunks().to_numpy(zero_copy_only=False), dtype="S16")
-        idx = table.column(index).combine_chunks()
-        if pa.types.is_duration(idx.type) or pa.types.is_timestamp(idx.type):
-            idx = idx.cast(pa.int64())
-        index_values = np.asarray(idx.to_numpy(zero_copy_only=False), dtype=np.int64)
-        order = np.lexsort((ids, index_values))
-        self.path = path
-        self.index = index
-        self.table = table.take(pa.array(order))
-        self.index_values = index_values[order]
-
-    @property
-    def seconds(self) -> np.ndarray:
-        """The ``time`` index in seconds (float64)."""
-        return self.index_values / 1e9
-
-    def has(self, component: str) -> bool:
-        return component in self.table.schema.names
-
-    def column(self, component: str) -> pa.ListArray:
-        if not self.has(component):
-            raise KeyError(f"entity '{self.path}' has no component '{component}' (has: {', '.join(self.components())})")
-        return self.table.column(component).combine_chunks()
-
-    def components(self) -> list[str]:
-        return [f.name for f in self.table.schema if (f.metadata or {}).get(b"rerun:kind") == b"data"]
-
-    def scalars(self, component: str = _SCALARS) -> np.ndarray:
-        """One float64 per row (NaN for an empty or null row)."""
-        lists = self.column(component)
-        lengths = pc.list_value_length(lists).fill_null(0).to_numpy(zero_copy_only=False)
-        flat = np.asarray(pc.list_flatten(lists).to_numpy(zero_copy_only=False), dtype=np.float64)
-        if np.all(lengths == 1):
-            return flat
-        out = np.full(len(lengths), np.nan)
-        starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-        has = lengths > 0
-        out[has] = flat[starts[has]]
-        return out
-
-    def lists(self, component: str, dtype: Any) -> tuple[np.ndarray, np.ndarray]:
-        """(flat values, per-row lengths) of a list component."""
-        lists = self.column(component)
-        lengths = pc.list_value_length(lists).fill_null(0).to_numpy(zero_copy_only=False).astype(np.int64)
-        flat = pc.list_flatten(lists)
-        while pa.types.is_list(flat.type) or pa.types.is_fixed_size_list(flat.type) or pa.types.is_large_list(flat.type):
-            flat = pc.list_flatten(flat)
-        return np.asarray(flat.to_numpy(zero_copy_only=False), dtype=dtype), lengths
 
 
 def _check_identity(path: Path, application_id: str, props: dict[str, Any]) -> int:
@@ -522,18 +315,24 @@ class Run:
             verts[i, :n] = flat[s : s + n]
         return verts, counts
 
+    def _pose_ids(self, tab: _Temporal, frames: int, count: int) -> np.ndarray:
+        """(F, N) grain ids of the pose rows: the ``id`` component (schema 1 and 2), else the
+        row order (schema 3 writes grain i at index i)."""
+        if tab.has("id"):
+            return tab.lists("id", np.int64)[0].reshape(frames, count)
+        return np.broadcast_to(np.arange(count), (frames, count))
+
     def grain_frames(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(t (F,) s, pos (F, N, 2) m, angle (F, N) rad)``, float64 exactly as logged; grain i at index i."""
         tab = self._temporal(PATH_POSE, TIMELINE_TIME)
         x, n = tab.lists("x", np.float64)
         y, _ = tab.lists("y", np.float64)
         a, _ = tab.lists("angle", np.float64)
-        ids, _ = tab.lists("id", np.int64)
         if len(n) and not np.all(n == n[0]):
             raise RecordingReadError(f"'{self.path}': /grains/pose frames have different grain counts {sorted(set(n))}")
         count = int(n[0]) if len(n) else 0
         frames = len(n)
-        ids = ids.reshape(frames, count)
+        ids = self._pose_ids(tab, frames, count)
         pos = np.empty((frames, count, 2))
         ang = np.empty((frames, count))
         rows = np.arange(frames)[:, None]
@@ -542,17 +341,37 @@ class Run:
         ang[rows, ids] = a.reshape(frames, count)
         return tab.seconds, pos, ang
 
+    def pose_component(self, component: str, dtype: Any = np.float64) -> list[np.ndarray | None]:
+        """A component of ``/grains/pose`` frame by frame: its (N,) values in grain order, or
+        None in a frame that has none (e.g. ``value`` before the load starts)."""
+        tab = self._temporal(PATH_POSE, TIMELINE_TIME)
+        frames = len(tab.index_values)
+        if not tab.has(component):
+            return [None] * frames
+        v, n = tab.lists(component, dtype)
+        _, count = tab.lists("x", np.float64)
+        ids = self._pose_ids(tab, frames, int(count[0]) if frames else 0)
+        starts = np.concatenate([[0], np.cumsum(n)[:-1]]).astype(np.int64)
+        out: list[np.ndarray | None] = []
+        for k in range(frames):
+            if n[k] == 0:
+                out.append(None)
+                continue
+            row = np.empty(int(n[k]), dtype=dtype)
+            row[ids[k]] = v[starts[k]: starts[k] + n[k]]
+            out.append(row)
+        return out
+
     def _grain_component(self, component: str, dtype: Any) -> tuple[np.ndarray, np.ndarray]:
         tab = self._temporal(PATH_POSE, TIMELINE_TIME)
         if not tab.has(component):
             raise KeyError(f"/grains/pose in '{self.path}' has no '{component}' component (not logged)")
         v, n = tab.lists(component, dtype)
-        ids, _ = tab.lists("id", np.int64)
         frames, count = len(n), int(n[0]) if len(n) else 0
         if not np.all(n == count):
             raise KeyError(f"/grains/pose '{component}' is not logged in every frame of '{self.path}'")
         out = np.empty((frames, count), dtype=dtype)
-        out[np.arange(frames)[:, None], ids.reshape(frames, count)] = v.reshape(frames, count)
+        out[np.arange(frames)[:, None], self._pose_ids(tab, frames, count)] = v.reshape(frames, count)
         return tab.seconds, out
 
     def grain_values(self) -> tuple[np.ndarray, np.ndarray]:
@@ -560,8 +379,31 @@ class Run:
         return self._grain_component("value", np.float64)
 
     def grain_contact_counts(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(t (F,), count (F, N) int64)``: contacts per grain given to ``log_frame``."""
-        return self._grain_component("contact_count", np.int64)
+        """``(t (F,), count (F, N) int64)``: contacts per grain, grain and boundary contacts:
+        as given to ``log_frame``, or counted from the frame's ``/contacts/pairs``."""
+        tab = self._temporal(PATH_POSE, TIMELINE_TIME)
+        if tab.has("contact_count") or not self.has_contact_pairs():
+            return self._grain_component("contact_count", np.int64)
+        from tigrain.io.drawing import contact_counts
+
+        t, pairs = self.contact_pairs()
+        n = len(self.grain_shapes()[1])
+        return t, np.stack([contact_counts(p, n) for p in pairs]) if len(pairs) else np.zeros((0, n), np.int64)
+
+    def has_contact_pairs(self) -> bool:
+        """True when the recording has each frame's contacts (``/contacts/pairs``, schema 3)."""
+        return bool(self._temporals.get(PATH_PAIRS))
+
+    def contact_pairs(self) -> tuple[np.ndarray, list[np.ndarray]]:
+        """``(t (F,) s, pairs)``: per frame an (M, 2) int64 array of the bodies in contact, grain
+        ids ``0..N-1`` and boundaries ``N + k`` (N floor, N+1 side wall, N+2 symmetry plane,
+        N+3 sleeper)."""
+        tab = self._temporal(PATH_PAIRS, TIMELINE_TIME)
+        i, n = tab.lists("i", np.int64)
+        j, _ = tab.lists("j", np.int64)
+        bounds = np.concatenate([[0], np.cumsum(n)])
+        ij = np.stack([i, j], axis=-1)
+        return tab.seconds, [ij[bounds[k]: bounds[k + 1]] for k in range(len(n))]
 
     def grain_outlines(self, frame_index: int) -> list[np.ndarray]:
         """World outlines of frame ``frame_index``: one (nv, 2) float64 array per grain, rebuilt exactly.
@@ -585,7 +427,20 @@ class Run:
         return self._frames
 
     def drawn_grain_outlines(self) -> tuple[np.ndarray, list[list[np.ndarray]]]:
-        """``(t (F,), strips)``: the float32 outlines drawn at ``/world/grains`` (closed: first vertex repeated)."""
+        """``(t (F,), strips)``: the float32 outlines drawn at ``/world/grains`` (closed: first
+        vertex repeated), read from the file, or drawn from the poses as the recorder draws
+        them (:class:`tigrain.io.drawing.Drawing`) when the file has no drawn layers."""
+        if PATH_GRAINS not in self._timelines:
+            from tigrain.io.drawing import Drawing
+
+            t, pos, ang = self._frames_cached()
+            verts, nverts = self.grain_shapes()
+            drawing = Drawing(verts, nverts, (0.0, 0.0))
+            frames = []
+            for k in range(len(t)):
+                strips = drawing.outlines(pos[k], ang[k])
+                frames.append([np.asarray(s, dtype=np.float32).astype(np.float64) for s in strips])
+            return t, frames
         tab = self._temporal(PATH_GRAINS, TIMELINE_TIME)
         strips = tab.column("LineStrips2D:strips")
         frames = []
@@ -593,13 +448,32 @@ class Run:
             frames.append([np.asarray(s, dtype=np.float64).reshape(-1, 2) for s in row.as_py()] if row.is_valid else [])
         return tab.seconds, frames
 
+    def has_sleeper_frames(self) -> bool:
+        """True when the frames hold the sleeper's height (``/world/sleeper`` ``y``)."""
+        return any("y" in b.schema.names for b in self._temporals.get(PATH_SLEEPER, []))
+
     def sleeper_frames(self) -> tuple[np.ndarray, np.ndarray]:
         """``(t (F,) s, y (F,) m)``: height of the sleeper's bottom face in each frame, float64 exactly."""
         tab = self._temporal(PATH_SLEEPER, TIMELINE_TIME)
-        return tab.seconds, tab.scalars("y")
+        y, n = tab.lists("y", np.float64)  # the rows with the height (a drawn box is a row of its own)
+        return tab.seconds[n > 0], y
 
     def contact_frames(self) -> tuple[np.ndarray, list[np.ndarray]]:
-        """``(t (F,), segments)``: per frame an (M, 2, 2) array of contact-network segments, m (float32 precision)."""
+        """``(t (F,), segments)``: per frame an (M, 2, 2) array of the contact network's
+        segments (grain-grain contacts, centroid to centroid), m: from ``/contacts/pairs`` and
+        the poses, float64 exactly (schema 3), or the drawn ``/world/contacts`` (float32
+        precision, schema 1 and 2)."""
+        if self.has_contact_pairs():
+            t, pos, _ = self._frames_cached()
+            tp, pairs = self.contact_pairs()
+            frame_of = {int(v): k for k, v in enumerate(np.rint(t * 1e9).astype(np.int64))}
+            n = pos.shape[1]
+            out = []
+            for tk, ij in zip(np.rint(tp * 1e9).astype(np.int64), pairs):
+                p = pos[frame_of[int(tk)]]
+                g = ij[(ij[:, 0] < n) & (ij[:, 1] < n)]
+                out.append(np.stack([p[g[:, 0]], p[g[:, 1]]], axis=1))
+            return tp, out
         tab = self._temporal(PATH_CONTACTS, TIMELINE_TIME)
         flat, lengths = tab.lists("LineStrips2D:strips", np.float64)
         # Each strip has 2 points; lengths counts strips per row.

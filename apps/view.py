@@ -4,6 +4,12 @@ The viewer binary ships in the rerun-sdk wheel (what ``python -m rerun`` runs). 
 display; without one (no DISPLAY / WAYLAND_DISPLAY on Linux) the command says what to do
 instead and exits with status 1. ``--web`` serves the recording to a browser through Rerun's
 web viewer, bound to 127.0.0.1 only.
+
+A recording keeps the exact data only (schema 3, ``record.drawn = false``): the command then
+draws the grains, the contact network, the sleeper and the openings from it first
+(:func:`write_drawn`, into a temporary file with the same recording id)
+and opens both files, which the viewer shows as one recording. ``--drawn-to FILE`` writes
+that file and stops, for ``rerun RUN.rrd FILE`` on another machine.
 """
 
 from __future__ import annotations
@@ -11,13 +17,24 @@ from __future__ import annotations
 import argparse
 import os
 import signal
+import shutil
 import subprocess
 import sys
+import tempfile
 import threading
+import time
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 from urllib.parse import quote
 
+import numpy as np
+import rerun as rr
+
+from analysis.io import RecordingReadError, Run, load_run
 from apps.cli import UserError
+from tigrain.io.drawing import Drawing
+from tigrain.io.schema import APPLICATION_ID, PATH_OPENINGS_DRAWN, TIMELINE_TIME
 from tigrain.io.viewer import has_display  # noqa: F401  (tests reach it as view.has_display)
 
 HELP = "open a recording in the Rerun viewer"
@@ -32,6 +49,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--web-port", type=int, default=9090, help="HTTP port of the web viewer (default 9090)")
     parser.add_argument("--grpc-port", type=int, default=9876, help="gRPC port the web viewer reads from (default 9876)")
+    parser.add_argument("--drawn-to", metavar="FILE",
+                        help="write the drawn layers of a recording without them to FILE (.rrd) and stop; "
+                             "open both with `rerun RUN.rrd FILE`")
 
 
 def web_url(web_port: int, grpc_port: int) -> str:
@@ -44,8 +64,9 @@ def no_display_message(path: Path, web_port: int, grpc_port: int) -> str:
     return (
         f"tigrain view: cannot open a viewer window: no display (DISPLAY and WAYLAND_DISPLAY are unset).\n"
         f"Instead:\n"
-        f"  * copy '{path}' to a machine with a display and run `rerun {path.name}`\n"
-        f"    (pip install rerun-sdk==0.41.*), or\n"
+        f"  * copy '{path}' to a machine with a display and run `tigrain view {path.name}`, or\n"
+        f"    `rerun {path.name}` (pip install rerun-sdk==0.41.*) with the drawn layers that\n"
+        f"    `tigrain view {path} --drawn-to {path.stem}.drawn.rrd` writes beside it, or\n"
         f"  * draw it off-screen: `tigrain render {path} -o frames/` or `-o {path.stem}.mp4`, or\n"
         f"  * serve it to a browser: `tigrain view {path} --web`, then open the printed URL\n"
         f"    (from another machine: ssh -L {web_port}:127.0.0.1:{web_port} -L {grpc_port}:127.0.0.1:{grpc_port} HOST)."
@@ -105,6 +126,93 @@ def _serve(cmd: list[str]) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
+def _ns(t: np.ndarray) -> np.ndarray:
+    """Integer ns of times the reader gave in seconds (``ns / 1e9``, which rounds back exactly)."""
+    return np.rint(np.asarray(t) * 1e9).astype(np.int64)
+
+
+def _frames(run: Any) -> Iterator[tuple[int, np.ndarray, np.ndarray, float | None,
+                                        np.ndarray | None, np.ndarray | None, np.ndarray | None]]:
+    """Each frame of a recording, in time order: (t ns, pos, angle, sleeper y, value,
+    pairs, count), the optional parts None where the frame has none."""
+    t, pos, ang = run.grain_frames()
+    ns = _ns(t)
+    values = run.pose_component("value", np.float64)
+    counts = run.pose_component("contact_count", np.int64)
+    pairs: dict[int, np.ndarray] = {}
+    if run.has_contact_pairs():
+        tp, per_frame = run.contact_pairs()
+        pairs = dict(zip(_ns(tp).tolist(), per_frame))
+    sleeper: dict[int, float] = {}
+    if run.has_sleeper_frames():
+        ts, ys = run.sleeper_frames()
+        sleeper = dict(zip(_ns(ts).tolist(), ys.tolist()))
+    for k in range(len(t)):
+        key = int(ns[k])
+        yield key, pos[k], ang[k], sleeper.get(key), values[k], pairs.get(key), counts[k]
+
+
+def write_drawn(run_path: str | os.PathLike[str], out: str | os.PathLike[str],
+                progress: bool = True) -> Path:
+    """Write the drawn layers of recording ``run_path`` to ``out`` (a second ``.rrd`` with
+    the same application and recording id; open both together: ``rerun RUN.rrd OUT.rrd``).
+
+    The outlines, the contact network, the sleeper's box and the openings' points, each as
+    the recorder draws them live (:class:`Drawing`); nothing else. A recording that already
+    has them (``record.drawn = true``, or written before schema 3) needs none.
+    """
+    run = load_run(run_path)
+    verts, nverts = run.grain_shapes()
+    geometry = run.geometry()
+    # a sleeper of no given size is drawn as the recorder draws it: the container's width, 5 % of its height
+    drawing = Drawing(verts, nverts, (geometry.get("sleeper_width", geometry["container_width"]),
+                                      geometry.get("sleeper_height", 0.05 * geometry["container_height"])))
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=run.recording_id)
+    out_path = Path(out)
+    with open(out_path, "wb") as f:
+        stream = rec.binary_stream()
+        start = run.properties.get("recording.start_time")
+        if isinstance(start, int):  # the run's, not this stream's own
+            rec.send_recording_start_time_nanos(start)
+        started = last = time.monotonic()
+        frames = len(run.grain_frames()[0])
+        for k, (t_ns, pos, ang, y, value, pairs, count) in enumerate(_frames(run)):
+            rec.set_time(TIMELINE_TIME, duration=np.timedelta64(t_ns, "ns"))
+            for path, archetypes in drawing.frame(pos, ang, y, value, pairs, count):
+                rec.log(path, *archetypes, strict=True)
+            if k % 500 == 499:
+                f.write(stream.read(flush=True) or b"")
+                if progress and time.monotonic() - last > 5.0:
+                    last = time.monotonic()
+                    print(f"[draw] frame {k + 1:,}/{frames:,}, {last - started:.0f} s",
+                          file=sys.stderr, flush=True)
+        ot, opos, opairs = run.openings()
+        if len(ot):
+            times, lengths = np.unique(_ns(ot), return_counts=True)
+            rec.send_columns(PATH_OPENINGS_DRAWN,
+                             indexes=[rr.TimeColumn(TIMELINE_TIME, duration=times.astype("timedelta64[ns]"))],
+                             columns=drawing.openings(opos, opairs, lengths), strict=True)
+        f.write(stream.read(flush=True) or b"")
+        rec.disconnect()
+    return out_path
+
+
+def needs_drawing(path: Path) -> bool:
+    """True for a recording without its drawn layers (schema 3 and ``record.drawn`` false)."""
+    try:
+        run = Run(path, static_only=True)
+    except (RecordingReadError, OSError) as exc:
+        raise UserError(f"cannot read '{path}': {exc}") from None
+    has_grains = "/grains/shape" in run.entities()  # a recording without frames has nothing to draw
+    return has_grains and run.schema_version >= 3 and not run.scene.get("record.drawn", False)
+
+
+def draw(path: Path, out: Path) -> Path:
+    """The drawn layers of ``path`` written to ``out``, saying so on stderr."""
+    print(f"drawing the grains of '{path}' from its exact data ...", file=sys.stderr, flush=True)
+    return write_drawn(path, out)
+
+
 def main(args: argparse.Namespace) -> int:
     path = Path(args.run)
     if not path.exists():
@@ -115,17 +223,38 @@ def main(args: argparse.Namespace) -> int:
         raise UserError(f"'{path}' is not a Rerun file (.rrd)")
     _check_port("--web-port", args.web_port)
     _check_port("--grpc-port", args.grpc_port)
+    if args.drawn_to is not None:
+        out = Path(args.drawn_to)
+        if out.suffix != ".rrd" or out.resolve() == path.resolve():
+            raise UserError(f"--drawn-to '{out}': give a new .rrd file beside the recording")
+        if not needs_drawing(path):
+            print(f"'{path}' has its drawn layers already; nothing written", file=sys.stderr)
+            return 0
+        draw(path, out)
+        print(f"wrote '{out}'; open both: rerun {path} {out}", file=sys.stderr)
+        return 0
+    if not args.web and not has_display():
+        print(no_display_message(path, args.web_port, args.grpc_port), file=sys.stderr)
+        return 1
+    folder = tempfile.mkdtemp(prefix="tigrain-view-") if needs_drawing(path) else None
+    try:
+        files = [str(path)]
+        if folder is not None:
+            files.append(str(draw(path, Path(folder) / f"{path.stem}.drawn.rrd")))
+        return _open(args, path, files)
+    finally:
+        if folder is not None:
+            shutil.rmtree(folder, ignore_errors=True)
 
+
+def _open(args: argparse.Namespace, path: Path, files: list[str]) -> int:
     if args.web:
         cmd = rerun_command() + [
             "--serve-web", "--bind", "127.0.0.1",
-            "--web-viewer-port", str(args.web_port), "--port", str(args.grpc_port), str(path),
+            "--web-viewer-port", str(args.web_port), "--port", str(args.grpc_port), *files,
         ]
         print(f"serving '{path}' on loopback; open {web_url(args.web_port, args.grpc_port)}", file=sys.stderr, flush=True)
         print("(Ctrl-C stops the server)", file=sys.stderr, flush=True)
         return _serve(cmd)
 
-    if not has_display():
-        print(no_display_message(path, args.web_port, args.grpc_port), file=sys.stderr)
-        return 1
-    return subprocess.call(rerun_command() + [str(path)])
+    return subprocess.call(rerun_command() + files)

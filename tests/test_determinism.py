@@ -109,6 +109,7 @@ def recorded_data(run: Run) -> dict[str, object]:
     data["drawn outlines"] = (t, [np.concatenate(f) if f else np.zeros((0, 2)) for f in strips])
     t, segments = run.contact_frames()
     data["contact network"] = (t, segments)
+    data["contact pairs"] = run.contact_pairs()
     data["scene"] = run.scene
     data["scene toml"] = run.scene_toml
     data["properties"] = {k: v for k, v in run.summary.items() if k not in NOT_COMPARED_PROPERTIES}

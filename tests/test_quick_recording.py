@@ -37,7 +37,7 @@ def run(tmp_path_factory):
 
 def test_identity_and_scene(run):
     assert run.application_id == "tigrain" and run.ok and run.stop_reason == "completed"
-    assert run.schema_version == tigrain.SCHEMA_VERSION == 2
+    assert run.schema_version == tigrain.SCHEMA_VERSION == 3
     assert run.scene["grains.count"] == 40 and run.scene["load.cycles"] == 5
     assert "[grains]" in run.scene_toml
 
@@ -85,7 +85,13 @@ def test_geometry_frames_and_stable_ids(run):
     assert geo["container_width"] == run.scene["container.width"]
     ts, ys = run.sleeper_frames()
     assert (ts > 0).sum() == (t > 0).sum() and ts[-1] == t[-1]  # the sleeper from placement on
-    assert "/world/walls" in run.entities() and "/world/contacts" in run.entities()
+    assert "/world/walls" in run.entities() and "/contacts/pairs" in run.entities()
+    _, count = run.grain_contact_counts()  # from each frame's pairs
+    tc, total = run.series("/contacts/count")
+    tb, boundary = run.series("/contacts/boundary_count")
+    # every grain-grain contact has two grain ends, a grain-boundary one one
+    at = np.searchsorted(tc, t[t > 0])
+    assert np.array_equal(count[t > 0].sum(axis=1), 2 * total[at] + boundary[at])
     to, pts, pairs = run.openings()
     assert len(to) == len(pts) == len(pairs) > 0
 

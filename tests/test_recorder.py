@@ -61,18 +61,25 @@ def polygon_shapes(n: int, rng: np.random.Generator, vmax: int = 7) -> tuple[np.
 
 
 def write_run(path: Path, *, schema_version: int = tigrain.SCHEMA_VERSION, n_frames: int = 6, seed: int = 0,
-              footer: bool = True) -> dict:
+              footer: bool = True, drawn: bool = False) -> dict:
     """Write a synthetic run covering every contract entity; return what was logged.
-    ``footer=False``: closed without the rewrite (compaction and footer) of a completed run."""
+    ``footer=False``: closed without the rewrite (compaction and footer) of a completed run;
+    ``drawn=True``: with the drawn layers in the file."""
     rng = np.random.default_rng(seed)
     verts, nverts = polygon_shapes(N_GRAINS, rng)
     frames_t = np.linspace(-0.02, 0.05, n_frames)
     pos = rng.uniform(0.0, 0.1, size=(n_frames, N_GRAINS, 2))
     ang = rng.uniform(-np.pi, np.pi, size=(n_frames, N_GRAINS))
     value = rng.uniform(0.0, 1e-4, size=(n_frames, N_GRAINS))
-    count = rng.integers(0, 6, size=(n_frames, N_GRAINS))
     sleeper_y = 0.12 - rng.uniform(0, 1e-4, size=n_frames)
-    contacts = [rng.uniform(0, 0.1, size=(m, 2, 2)) for m in rng.integers(0, 9, size=n_frames)]
+    # each frame's contacts: an owner grain, and a grain or a boundary (N + k)
+    pairs = [np.stack([rng.integers(0, N_GRAINS, m), rng.integers(0, N_GRAINS + 4, m)], axis=1)
+             for m in rng.integers(0, 12, size=n_frames)]
+    count = np.stack([np.bincount(p[p < N_GRAINS], minlength=N_GRAINS) for p in pairs])
+    contacts = []
+    for k, p in enumerate(pairs):
+        g = p[p[:, 1] < N_GRAINS]
+        contacts.append(np.stack([pos[k][g[:, 0]], pos[k][g[:, 1]]], axis=1))
     t = np.arange(-60, 240) / 3000.0 + rng.uniform(-1e-7, 1e-7, 300)
     series = {
         "/sleeper/settlement": rng.standard_normal(300) * 1e-5,
@@ -95,13 +102,14 @@ def write_run(path: Path, *, schema_version: int = tigrain.SCHEMA_VERSION, n_fra
     open_pairs = np.array([[0, 1], [2, N_GRAINS], [3, 4], [5, N_GRAINS + 3], [6, 7]])
     field = rng.uniform(0, 6, size=(4, 5))
 
-    with Recorder(path, scene=SCENE, scene_toml=SCENE_TOML, version=tigrain.__version__, schema_version=schema_version) as rec:
+    with Recorder(path, scene=SCENE, scene_toml=SCENE_TOML, version=tigrain.__version__, schema_version=schema_version,
+                  drawn=drawn) as rec:
         rec.log_text("deposition started", t=-0.02)
         rec.log_geometry_static(verts, nverts, 0.1, 0.15, sleeper_width=0.05, sleeper_height=0.01)
         for k in range(n_frames):
             rec.log_frame(
                 frames_t[k], pos[k], ang[k], sleeper_y=sleeper_y[k], grain_value=value[k],
-                contact_segments=contacts[k], grain_contact_count=count[k],
+                contact_pairs=pairs[k],
             )
         for lo, hi in ((0, 100), (100, 220), (220, 300)):  # consecutive chunks
             rec.log_series(t[lo:hi], {k: v[lo:hi] for k, v in series.items()}, units={"/energy/kinetic": "J"})
@@ -116,7 +124,7 @@ def write_run(path: Path, *, schema_version: int = tigrain.SCHEMA_VERSION, n_fra
             rec.close(footer=False)
     return dict(
         verts=verts, nverts=nverts, frames_t=frames_t, pos=pos, ang=ang, value=value, count=count,
-        sleeper_y=sleeper_y, contacts=contacts, t=t, series=series, cycles_n=cycles_n, cycles=cycles,
+        sleeper_y=sleeper_y, contacts=contacts, pairs=pairs, t=t, series=series, cycles_n=cycles_n, cycles=cycles,
         open_t=open_t, open_pos=open_pos, open_pairs=open_pairs, field=field, recording_id=recording_id,
     )
 
@@ -132,7 +140,7 @@ def written(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
 
 CONTRACT_TIME = [
     "/sleeper/settlement", "/sleeper/force", "/sleeper/acceleration",
-    "/contacts/count", "/contacts/permanent", "/contacts/openings", "/world/grains",
+    "/contacts/count", "/contacts/permanent", "/contacts/openings", "/contacts/pairs",
 ]
 CONTRACT_CYCLE = ["/cycles/settlement", "/cycles/permanent_contacts", "/cycles/peak_acceleration"]
 
@@ -149,6 +157,9 @@ def test_every_contract_entity_on_its_timeline(written):
         assert run.timelines(p) == ["cycle"], p
     for p in ("/world/walls", "/grains/shape", "/scene", "/run/status"):
         assert run.timelines(p) == [], p
+    # the drawn layers are not in the file by default (record.drawn = false)
+    for p in ("/world/grains", "/world/contacts", "/world/openings"):
+        assert p not in entities, p
 
 
 def test_units_written_next_to_scalars(written):
@@ -243,10 +254,14 @@ def test_per_grain_values_sleeper_and_contacts(written):
     ts, y = run.sleeper_frames()
     np.testing.assert_array_equal(y, w["sleeper_y"])
     assert len(ts) == len(w["frames_t"])
+    tc, pairs = run.contact_pairs()
+    assert len(pairs) == len(w["pairs"])
+    for p, q in zip(pairs, w["pairs"]):
+        np.testing.assert_array_equal(p, q)
     tc, segments = run.contact_frames()
     assert [len(s) for s in segments] == [len(c) for c in w["contacts"]]
     for s, c in zip(segments, w["contacts"]):
-        np.testing.assert_allclose(s, c, atol=1e-7)
+        np.testing.assert_array_equal(s, c)  # from the exact poses
     geo = run.geometry()
     assert geo == {"container_width": 0.1, "container_height": 0.15, "sleeper_width": 0.05, "sleeper_height": 0.01}
 
@@ -721,3 +736,64 @@ def test_a_completed_recording_is_compacted_with_every_value_kept(tmp_path):
     assert _equal(a.drawn_grain_outlines(), b.drawn_grain_outlines())
     assert _equal(a.contact_frames(), b.contact_frames())
     assert a.summary == b.summary and a.scene_toml == b.scene_toml
+
+
+def _drawn_rows(path: Path) -> dict[str, dict[int, dict[str, object]]]:
+    """The drawn entities' rows of a file (``/world/**`` but the walls): entity -> time ns ->
+    component -> value."""
+    import warnings
+
+    import rerun as rr
+
+    out: dict[str, dict[int, dict[str, object]]] = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reader = rr.chunk.RrdReader(path)
+        for store in reader.recordings():
+            for chunk in reader.stream(store=store):
+                if chunk.is_static or not chunk.entity_path.startswith("/world/"):
+                    continue
+                batch = chunk.to_record_batch()
+                times = batch.column("time").cast(pa.int64()).to_pylist()
+                data = [f.name for f in batch.schema if (f.metadata or {}).get(b"rerun:kind") == b"data"]
+                rows = out.setdefault(chunk.entity_path, {})
+                for r, t in enumerate(times):
+                    row = rows.setdefault(t, {})
+                    for name in data:
+                        value = batch.column(name)[r].as_py()
+                        if value is not None:
+                            row[name] = value
+    return out
+
+
+def test_drawn_layers_are_made_from_the_exact_data(tmp_path):
+    """Without ``record.drawn`` the file keeps the exact data only and reads back the same as
+    one with the drawn layers; ``write_drawn`` makes those layers afterwards from the exact
+    data, every drawn value as the recorder drew it live, bit for bit."""
+    from test_determinism import _equal
+    from apps.view import write_drawn
+
+    lean, full, drawn = tmp_path / "lean.rrd", tmp_path / "full.rrd", tmp_path / "lean.drawn.rrd"
+    write_run(lean, n_frames=12)
+    write_run(full, n_frames=12, drawn=True)
+    a, b = load_run(lean), load_run(full)
+    assert set(b.entities()) - set(a.entities()) == {"/world/grains", "/world/contacts", "/world/openings"}
+    for name in ("grain_frames", "grain_values", "grain_contact_counts", "sleeper_frames",
+                 "contact_pairs", "contact_frames", "openings", "drawn_grain_outlines"):
+        assert _equal(getattr(a, name)(), getattr(b, name)()), name
+    assert lean.stat().st_size < full.stat().st_size
+
+    write_drawn(lean, drawn, progress=False)
+    made, live = _drawn_rows(drawn), _drawn_rows(full)
+    assert set(made) == {"/world/grains", "/world/contacts", "/world/sleeper", "/world/openings"}
+    assert set(made) == set(live)
+    for entity, rows in made.items():
+        assert sorted(rows) == sorted(live[entity]), entity
+        for t, row in rows.items():
+            exact = {"y"} if entity == "/world/sleeper" else set()  # the exact height: in the lean file
+            assert set(row) == set(live[entity][t]) - exact, (entity, t)
+            for name, value in row.items():
+                assert value == live[entity][t][name], (entity, t, name)
+    # the viewer merges the two files: one recording
+    import rerun as rr
+    assert rr.chunk.RrdReader(drawn).recordings()[0].recording_id == a.recording_id

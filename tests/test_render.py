@@ -36,8 +36,7 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
             rec.log_frame(
                 t, base + 1e-4 * rng.standard_normal((N_GRAINS, 2)), rng.uniform(0, 1, N_GRAINS),
                 sleeper_y=0.045 - 1e-5 * k, grain_value=rng.uniform(0, 1e-4, N_GRAINS),
-                grain_contact_count=rng.integers(0, 6, N_GRAINS),
-                contact_segments=np.stack([base[:-1], base[1:]], axis=1),
+                contact_pairs=np.stack([np.arange(N_GRAINS - 1), np.arange(1, N_GRAINS)], axis=1),
             )
         t = np.linspace(-0.01, 0.06, 200)
         rec.log_series(t, {"/sleeper/settlement": np.maximum(t, 0) * 1e-3})

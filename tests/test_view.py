@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 import tigrain
+from analysis.io import load_run
 from apps import cli, view
 from tigrain.io.recorder import Recorder
 
@@ -81,6 +82,49 @@ def test_with_display_runs_the_wheel_viewer(recording, monkeypatch):
     assert cli.main(["view", str(recording)]) == 0
     assert calls == [view.rerun_command() + [str(recording)]]
     assert Path(calls[0][0]).exists()
+
+
+@pytest.fixture(scope="module")
+def with_frames(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A recording of three frames of two grains, without its drawn layers."""
+    import numpy as np
+
+    path = tmp_path_factory.mktemp("view") / "frames.rrd"
+    square = np.array([[[-1, -1], [1, -1], [1, 1], [-1, 1]]] * 2, dtype=float) * 1e-3
+    with Recorder(path, scene={"name": "v"}, scene_toml="", version="0", schema_version=tigrain.SCHEMA_VERSION) as rec:
+        rec.log_geometry_static(square, np.array([4, 4]), 0.01, 0.01)
+        for k in range(3):
+            rec.log_frame(k * 0.01, np.array([[2e-3, 1e-3], [4e-3, 1e-3 + k * 1e-4]]), np.zeros(2),
+                          sleeper_y=5e-3, contact_pairs=np.array([[0, 1], [0, 2]]))
+    return path
+
+
+def test_a_recording_without_drawn_layers_is_drawn_first(with_frames, monkeypatch, capsys):
+    """The viewer gets the recording and its drawn layers (same recording id, merged by the
+    viewer); the drawn file lives as long as the viewer, ``--drawn-to`` keeps it."""
+    monkeypatch.setattr(sys, "platform", "linux")
+    monkeypatch.setenv("DISPLAY", ":99")
+    seen = []
+
+    def call(cmd):
+        drawn = Path(cmd[-1])
+        seen.append((cmd, drawn.is_file() and drawn.stat().st_size > 0))
+        return 0
+
+    monkeypatch.setattr(subprocess, "call", call)
+    assert cli.main(["view", str(with_frames)]) == 0
+    (cmd, existed), = seen
+    assert cmd[:-1] == view.rerun_command() + [str(with_frames)] and cmd[-1].endswith("frames.drawn.rrd")
+    assert existed and not Path(cmd[-1]).exists()
+    kept = with_frames.with_name("kept.drawn.rrd")
+    assert cli.main(["view", str(with_frames), "--drawn-to", str(kept)]) == 0
+    assert f"rerun {with_frames} {kept}" in capsys.readouterr().err
+    import rerun as rr
+    store = rr.chunk.RrdReader(kept).recordings()[0]
+    assert store.recording_id == load_run(with_frames).recording_id
+    assert {c.entity_path for c in rr.chunk.RrdReader(kept).stream(store=store)} == {
+        "/__properties", "/world/grains", "/world/sleeper", "/world/contacts"}
+    assert cli.main(["view", str(with_frames), "--drawn-to", str(with_frames)]) == 2
 
 
 def test_web_url_is_loopback():
@@ -155,8 +199,9 @@ def test_a_real_viewer_opens_the_recording_and_draws_the_layer(tmp_path, tmp_pat
         pytest.skip("no " + " and no ".join(missing) + ": the viewer cannot draw here "
                     "(apt-get install xvfb mesa-vulkan-drivers)")
     rrd = recordings.recording(tmp_path_factory, *recordings.SHORT)
+    drawn = view.write_drawn(rrd, tmp_path / "run.drawn.rrd", progress=False)  # as `tigrain view` does
     shot = tmp_path / "viewer.png"
-    cmd = ["xvfb-run", "-a", "-s", "-screen 0 1400x1000x24", *view.rerun_command(), str(rrd),
+    cmd = ["xvfb-run", "-a", "-s", "-screen 0 1400x1000x24", *view.rerun_command(), str(rrd), str(drawn),
            "--window-size", "1280x900", "--screenshot-to", str(shot)]
     env = dict(os.environ, XDG_RUNTIME_DIR=str(tmp_path))
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=180, env=env)

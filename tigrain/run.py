@@ -149,20 +149,17 @@ class RecordingObserver(Observer):
 
     # -- writing ------------------------------------------------------------------------
     def _log_frame(self, t: float, snap: Snapshot) -> None:
-        grain = snap.contact_pairs[:, 1] < self.n
-        pairs = snap.contact_pairs[grain]
-        segments = np.stack([snap.pos[pairs[:, 0]], snap.pos[pairs[:, 1]]], axis=1)
         value = None
         if self.pos_start is not None:
             value = snap.pos[:, 1] - self.pos_start[:, 1]  # residual vertical displacement, m
-        count = np.bincount(snap.contact_pairs[:, 0], minlength=self.n) + np.bincount(
-            pairs[:, 1], minlength=self.n)
         self.rec.log_frame(t, snap.pos, snap.angle, sleeper_y=snap.sleeper_y,
-                           grain_value=value, contact_segments=segments,
-                           grain_contact_count=count)
+                           grain_value=value, contact_pairs=snap.contact_pairs)
         # frame at t belongs to cycle floor(t f) + 1 (t = 0 opens cycle 1)
         if self.grid is not None and t >= 0 and int(t * self.frequency) + 1 >= self.fields_start:
-            self.grid.add(self.sim.outlines(self.s, snap), snap.pos, count)
+            from .io.drawing import contact_counts
+
+            self.grid.add(self.sim.outlines(self.s, snap), snap.pos,
+                          contact_counts(snap.contact_pairs, self.n))
 
     def _map_grid(self, height: float | None = None):
         """The maps' grid: the container's width, up to the bed's top at the start of
@@ -545,7 +542,8 @@ class _BatchRun:
                                          f"'{checkpoint_path(out)}' is a folder")
                 common = dict(scene=scene_to_flat(sc), scene_toml=scene_to_toml(sc),
                               version=__version__, schema_version=SCHEMA_VERSION,
-                              spawn=spawn, connect=connect, provenance=self.prov)
+                              spawn=spawn, connect=connect, provenance=self.prov,
+                              drawn=sc.record.drawn)
                 if self.resume is None:
                     self.recorders[k] = Recorder(out, **common)
                     checkpoint_path(out).unlink(missing_ok=True)  # an earlier run's

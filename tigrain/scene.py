@@ -223,6 +223,11 @@ class Record:
     openings: bool = _f(True, compile=True, doc="record every contact opening")
     openings_capacity: int = _f(200000, compile=True, doc="opening events per sample buffer",
                                 check=positive)
+    drawn: bool = _f(False, doc="also write the drawn layers (outlines, contact network, "
+                                "sleeper box, openings' points: float32 copies of the exact "
+                                "data, about half the file) into the recording, so that a "
+                                "plain `rerun FILE` shows the grains; `tigrain view` draws "
+                                "them for a file without them, a live viewer always gets them")
     fields: bool = _f(True, doc="coordination and solid-fraction maps (/fields), averaged "
                                 "over the loading frames from cycle record.fields_start")
     fields_start: int = _f(1, doc="first load cycle whose frames enter the maps",

@@ -12,9 +12,11 @@ Conventions used throughout (also in ``docs/recording.md``):
   on the same timeline at negative times.
 * ``cycle``: sequence timeline, loading-cycle index ``n = 1, 2, ...``.
 * Exact float64 values travel as ``rr.AnyValues`` built from explicit ``pyarrow`` arrays
-  (:mod:`tigrain.io.values`); drawn geometry (``/world/**``) is float32, for the viewer only.
-* A grain's outline in world coordinates is ``pos + R(angle) @ v`` for each body-frame vertex
-  ``v``, with ``R`` the counter-clockwise rotation by ``angle`` radians.
+  (:mod:`tigrain.io.values`). The drawn layers (``/world/**`` but the walls: outlines, contact
+  network, sleeper box, openings' points) are float32, computed from the exact data by
+  :class:`tigrain.io.drawing.Drawing`: always streamed to a live viewer, written into the
+  file only with ``drawn=True`` (``record.drawn``); ``tigrain view`` draws them for a file
+  without them.
 """
 
 from __future__ import annotations
@@ -36,17 +38,15 @@ import rerun.blueprint as rrb
 
 from ..errors import RecordingError
 from .rrd import RrdFile, rrd_messages
-from .schema import (APPLICATION_ID, ENTITY_DOCS, EXIT_WITHOUT_CLOSE_REASON, PATH_CONTACTS,
-                     PATH_FIELDS, PATH_GRAINS, PATH_LOG, PATH_OPENINGS, PATH_POSE,
+from .drawing import Drawing
+from .schema import (APPLICATION_ID, ENTITY_DOCS, EXIT_WITHOUT_CLOSE_REASON, PATH_FIELDS,
+                     PATH_LOG, PATH_OPENINGS, PATH_OPENINGS_DRAWN, PATH_PAIRS, PATH_POSE,
                      PATH_SCENE, PATH_SHAPE, PATH_SLEEPER, PATH_STATUS, PATH_WALLS,
                      PATH_WORLD, PROPERTY_OK, PROPERTY_PROVENANCE, PROPERTY_SCENE,
                      PROPERTY_SCHEMA, PROPERTY_STOP_REASON, PROPERTY_VERSION,
                      RESERVED_PROPERTIES, TIMELINE_CYCLE, TIMELINE_TIME)
 from .stop import StopSignal
-from .style import (COLOR_CONTACT, COLOR_GRAIN, COLOR_OPEN_BOUNDARY, COLOR_OPEN_GRAIN,
-                    COLOR_SLEEPER, COLOR_SYMMETRY, COLOR_WALL, colormap_viridis,
-                    colors_by_contact_count, dashed_segments, grain_outlines_world,
-                    make_blueprint)
+from .style import COLOR_SYMMETRY, COLOR_WALL, dashed_segments, make_blueprint
 from .values import entity_path, flatten_scene, seconds_to_ns, time_column, typed_values
 from .viewer import VIEWER_PORT, grpc_address, has_display, port_is_open
 
@@ -82,6 +82,11 @@ class Recorder:
         Also stream to a running viewer at this URL, e.g. ``"rerun+http://127.0.0.1:9876/proxy"``.
     flush_interval_s:
         The ``log_*`` calls flush the file at least this often (wall clock, seconds).
+    drawn:
+        Also write the drawn layers into the file (``/world/grains``, ``/world/contacts``,
+        the sleeper's box, ``/world/openings``), so that ``rerun FILE`` shows the grains
+        without ``tigrain view``; they are float32 copies of the exact data, about half the
+        file. A live viewer always gets them.
     append_after:
         Continue the recording already at ``path`` instead of starting a new file: keep its
         first ``append_after`` bytes (the length :meth:`flush` returned at a checkpoint, a
@@ -115,6 +120,7 @@ class Recorder:
         flush_interval_s: float = 2.0,
         append_after: int | None = None,
         provenance: Mapping[str, Any] | None = None,
+        drawn: bool = False,
     ):
         self._rrd = RrdFile(path, append_after)
         self.path = self._rrd.path
@@ -136,16 +142,13 @@ class Recorder:
 
         self._closed = False
         self._lock = threading.RLock()
+        self.drawn = bool(drawn)
         self._n_grains: int | None = None
-        self._grain_vertices: np.ndarray | None = None
-        self._grain_nverts: np.ndarray | None = None
-        self._uniform_nverts: int | None = None
-        self._sleeper_size: tuple[float, float] = (1.0, 0.05)
-        self._value_range: tuple[float, float] | None = None
+        self._drawing: Drawing | None = None
+        self._value_range: tuple[float, float] | None = None  # a continued run's, until drawn
         self._latest_t: float | None = None
         self._documented: set[str] = set()
         self._viewer_failed = False
-        self._openings_started = False
 
         blueprint = make_blueprint()
         self._file = rr.RecordingStream(APPLICATION_ID, recording_id=self.recording_id)
@@ -162,6 +165,8 @@ class Recorder:
             self._viewer = self._open_viewer(spawn, connect, blueprint)
             if self._viewer is not None:
                 self._streams.append(self._viewer)
+        #: The streams that get the drawn layers.
+        self._drawn_streams = [rec for rec in self._streams if rec is not self._file or self.drawn]
 
         # Identity and scene.
         name = self.scene.get("name")
@@ -182,7 +187,6 @@ class Recorder:
         )
         # Rerun's 2D views draw y downwards; this view-only flip shows the layer upright.
         # The data below these entities stay in physical coordinates (y up).
-        # (/contacts/openings gets the same flip with its first row.)
         self._log_static(PATH_WORLD, rr.Transform3D(scale=[1.0, -1.0, 1.0]))
         self._last_flush = _time.monotonic()
         try:
@@ -244,13 +248,14 @@ class Recorder:
         for rec in self._streams:
             rec.log(path, *entities, static=True, strict=True)
 
-    def _log_at(self, path: str, t_ns: int, *entities: Any) -> None:
-        for rec in self._streams:
+    def _log_at(self, path: str, t_ns: int, *entities: Any, streams: list[rr.RecordingStream] | None = None) -> None:
+        for rec in self._streams if streams is None else streams:
             rec.set_time(TIMELINE_TIME, duration=np.timedelta64(int(t_ns), "ns"))
             rec.log(path, *entities, strict=True)
 
-    def _send_columns(self, path: str, indexes: list[Any], columns: Any) -> None:
-        for rec in self._streams:
+    def _send_columns(self, path: str, indexes: list[Any], columns: Any,
+                      streams: list[rr.RecordingStream] | None = None) -> None:
+        for rec in self._streams if streams is None else streams:
             rec.send_columns(path, indexes=indexes, columns=columns, strict=True)
 
     def _check_open(self) -> None:
@@ -316,15 +321,13 @@ class Recorder:
                 raise ValueError(f"grain_nverts: expected shape ({verts.shape[0]},), got {nv.shape}")
             if nv.size and (nv.min() < 3 or nv.max() > verts.shape[1]):
                 raise ValueError(f"grain_nverts: values must lie in [3, {verts.shape[1]}], got [{nv.min()}, {nv.max()}]")
-            self._grain_vertices = verts
-            self._grain_nverts = nv
             self._n_grains = int(verts.shape[0])
-            self._uniform_nverts = int(nv[0]) if nv.size and np.all(nv == nv[0]) else None
             width = float(container_width)
             height = float(container_height)
             sw = width if sleeper_width is None else float(sleeper_width)
             sh = 0.05 * height if sleeper_height is None else float(sleeper_height)
-            self._sleeper_size = (sw, sh)
+            self._drawing = Drawing(verts, nv, (sw, sh))
+            self._drawing.value_range = self._value_range
 
             strips = [np.array([[0.0, 0.0], [width, 0.0]]), np.array([[width, 0.0], [width, height]])]
             colors = [COLOR_WALL, COLOR_WALL]
@@ -362,21 +365,6 @@ class Recorder:
 
     # ---------------------------------------------------------------- frames
 
-    def _grain_colors(self, grain_value: np.ndarray | None, grain_contact_count: np.ndarray | None, n: int) -> np.ndarray:
-        if grain_value is not None:
-            finite = grain_value[np.isfinite(grain_value)]
-            if finite.size:
-                lo, hi = float(finite.min()), float(finite.max())
-                if self._value_range is not None:
-                    lo, hi = min(lo, self._value_range[0]), max(hi, self._value_range[1])
-                self._value_range = (lo, hi)
-            lo, hi = self._value_range if self._value_range is not None else (0.0, 1.0)
-            span = hi - lo if hi > lo else 1.0
-            return colormap_viridis((grain_value - lo) / span)
-        if grain_contact_count is not None:
-            return colors_by_contact_count(grain_contact_count)
-        return np.tile(np.array(COLOR_GRAIN, dtype=np.uint8), (n, 1))
-
     def log_frame(
         self,
         t: float,
@@ -384,7 +372,7 @@ class Recorder:
         grain_angle: np.ndarray,
         sleeper_y: float | None = None,
         grain_value: np.ndarray | None = None,
-        contact_segments: np.ndarray | None = None,
+        contact_pairs: np.ndarray | None = None,
         grain_contact_count: np.ndarray | None = None,
     ) -> None:
         """Write one geometry frame at time ``t`` (s).
@@ -396,18 +384,22 @@ class Recorder:
         grain_angle:
             (N,) float64, orientation, rad (counter-clockwise).
         sleeper_y:
-            m, height of the sleeper's bottom face; drawn when given.
+            m, height of the sleeper's bottom face (``/world/sleeper`` ``y``).
         grain_value:
             (N,) float64, a per-grain value to colour by (e.g. residual displacement, m); the
             colour range grows to cover every value seen so far.
-        contact_segments:
-            (M, 2, 2) float64, contact-network segments (e.g. centroid to centroid), m.
+        contact_pairs:
+            (M, 2) int, the frame's contacts (``/contacts/pairs``): grain ids ``0..N-1``,
+            boundaries ``N + k``; the grain-grain ones are drawn centroid to centroid, and
+            they give the contacts per grain.
         grain_contact_count:
-            (N,) int, contacts per grain; colours the grains when ``grain_value`` is None.
+            (N,) int, contacts per grain, recorded when given (with ``contact_pairs`` it is
+            derived from them instead, :func:`tigrain.io.drawing.contact_counts`); colours
+            the grains when ``grain_value`` is None.
         """
         with self._lock:
             self._check_open()
-            if self._grain_vertices is None or self._grain_nverts is None:
+            if self._drawing is None:
                 raise RecordingError("log_frame before log_geometry_static: the grain shapes are needed to draw outlines")
             n = self._n_grains
             pos = np.asarray(grain_pos, dtype=np.float64)
@@ -422,43 +414,35 @@ class Recorder:
             count = None if grain_contact_count is None else np.asarray(grain_contact_count).astype(np.int64)
             if count is not None and count.shape != (n,):
                 raise ValueError(f"grain_contact_count: expected shape ({n},), got {count.shape}")
+            pairs = None
+            if contact_pairs is not None:
+                pairs = np.asarray(contact_pairs)
+                if not np.issubdtype(pairs.dtype, np.integer) or pairs.ndim != 2 or pairs.shape[1] != 2:
+                    raise ValueError(f"contact_pairs: expected (M, 2) integers, got {pairs.dtype} {pairs.shape}")
+                if pairs.size and (pairs.min() < 0 or pairs.max() >= n + 4):
+                    raise ValueError(f"contact_pairs: ids must lie in [0, {n + 4}) (grains, then the four boundaries)")
+                pairs = pairs.astype(np.int32)
+                count = None  # derived from the pairs
             t_ns = int(seconds_to_ns(t))
             self._seen_time(float(t))
-
-            world = grain_outlines_world(self._grain_vertices, self._grain_nverts, pos, ang)
-            if self._uniform_nverts is not None:
-                k = self._uniform_nverts
-                strips: Any = np.concatenate([world[:, :k], world[:, :1]], axis=1)
-            else:
-                strips = [np.vstack([world[i, : self._grain_nverts[i]], world[i, :1]]) for i in range(n)]
-            ids = np.arange(n)
-            outline = rr.LineStrips2D(
-                strips,
-                colors=self._grain_colors(value, count, n),
-                class_ids=ids if n < 65536 else None,
-            )
-            self._log_at(PATH_GRAINS, t_ns, outline)
 
             pose = rr.AnyValues()
             pose.with_component_from_data("x", pa.array(pos[:, 0], pa.float64()))
             pose.with_component_from_data("y", pa.array(pos[:, 1], pa.float64()))
             pose.with_component_from_data("angle", pa.array(ang, pa.float64()))
-            pose.with_component_from_data("id", pa.array(ids, pa.int64()))
             if value is not None:
                 pose.with_component_from_data("value", pa.array(value, pa.float64()))
             if count is not None:
-                pose.with_component_from_data("contact_count", pa.array(count, pa.int64()))
+                pose.with_component_from_data("contact_count", pa.array(count, pa.int32()))
             self._log_at(PATH_POSE, t_ns, pose)
-
+            if pairs is not None:
+                self._log_at(PATH_PAIRS, t_ns, rr.AnyValues(i=pa.array(pairs[:, 0], pa.int32()),
+                                                            j=pa.array(pairs[:, 1], pa.int32())))
             if sleeper_y is not None:
-                y = float(sleeper_y)
-                sw, sh = self._sleeper_size
-                box = rr.Boxes2D(mins=[[0.0, y]], sizes=[[sw, sh]], colors=[COLOR_SLEEPER], labels=["sleeper"])
-                self._log_at(PATH_SLEEPER, t_ns, box, rr.AnyValues(y=pa.array([y], pa.float64())))
-
-            if contact_segments is not None:
-                seg = np.asarray(contact_segments, dtype=np.float64).reshape(-1, 2, 2)
-                self._log_at(PATH_CONTACTS, t_ns, rr.LineStrips2D(seg, colors=[COLOR_CONTACT] * len(seg)))
+                self._log_at(PATH_SLEEPER, t_ns, rr.AnyValues(y=pa.array([float(sleeper_y)], pa.float64())))
+            if self._drawn_streams:
+                for path, archetypes in self._drawing.frame(pos, ang, sleeper_y, value, pairs, count):
+                    self._log_at(path, t_ns, *archetypes, streams=self._drawn_streams)
             self._maybe_flush()
 
     # ---------------------------------------------------------------- scalars
@@ -549,26 +533,18 @@ class Recorder:
             ns = seconds_to_ns(tt)
             order = np.argsort(ns, kind="stable")
             ns, p, ij = ns[order], p[order], ij[order]
-            times, starts, lengths = np.unique(ns, return_index=True, return_counts=True)
-            del starts
-            if self._n_grains is not None:
-                boundary = np.any(ij >= self._n_grains, axis=1)
-                colors = np.where(boundary[:, None], np.array(COLOR_OPEN_BOUNDARY, np.uint8), np.array(COLOR_OPEN_GRAIN, np.uint8))
-            else:
-                colors = np.tile(np.array(COLOR_OPEN_GRAIN, np.uint8), (len(p), 1))
+            times, lengths = np.unique(ns, return_counts=True)
             index = [rr.TimeColumn(TIMELINE_TIME, duration=times.astype("timedelta64[ns]"))]
-            radii = np.full(len(p), rr.Radius.ui_points(4.0), dtype=np.float32)
-            points = rr.Points2D.columns(positions=p.astype(np.float32), colors=colors, radii=radii).partition(lengths)
             exact = rr.AnyValues.columns(
                 x=pa.array(p[:, 0], pa.float64()),
                 y=pa.array(p[:, 1], pa.float64()),
-                i=pa.array(ij[:, 0], pa.int64()),
-                j=pa.array(ij[:, 1], pa.int64()),
+                i=pa.array(ij[:, 0], pa.int32()),
+                j=pa.array(ij[:, 1], pa.int32()),
             ).partition(lengths)
-            if not self._openings_started:
-                self._log_static(PATH_OPENINGS, rr.Transform3D(scale=[1.0, -1.0, 1.0]))
-                self._openings_started = True
-            self._send_columns(PATH_OPENINGS, index, list(points) + list(exact))
+            self._send_columns(PATH_OPENINGS, index, list(exact))
+            if self._drawn_streams and self._drawing is not None:
+                self._send_columns(PATH_OPENINGS_DRAWN, index, self._drawing.openings(p, ij, lengths),
+                                   streams=self._drawn_streams)
             self._seen_time(float(tt.max()))
             self._maybe_flush()
 
@@ -733,7 +709,11 @@ class Recorder:
     def state(self) -> dict[str, Any]:
         """What a continued recording needs to draw and log as this one would (JSON-able)."""
         return {"latest_t": self._latest_t, "start_time_ns": self.start_time_ns,
-                "value_range": list(self._value_range) if self._value_range is not None else None}
+                "value_range": list(self._colour_range) if self._colour_range is not None else None}
+
+    @property
+    def _colour_range(self) -> tuple[float, float] | None:
+        return self._drawing.value_range if self._drawing is not None else self._value_range
 
     def restore_state(self, state: Mapping[str, Any]) -> None:
         """Take over :meth:`state` of the recorder whose recording this one continues."""
@@ -742,6 +722,8 @@ class Recorder:
             self._latest_t = state.get("latest_t")
             vr = state.get("value_range")
             self._value_range = (float(vr[0]), float(vr[1])) if vr is not None else None
+            if self._drawing is not None:
+                self._drawing.value_range = self._value_range
             if state.get("start_time_ns") is not None:
                 self.start_time_ns = int(state["start_time_ns"])
                 for rec in self._streams:

@@ -12,10 +12,12 @@ from types import MappingProxyType
 from typing import Mapping
 
 #: Version of the recording schema; bumped on any change of the contract (2: the walls'
-#: sizes are the components ``width`` and ``height`` of ``/world/walls``).
-SCHEMA_VERSION = 2
+#: sizes are the components ``width`` and ``height`` of ``/world/walls``; 3: the file keeps
+#: the exact data, the contacts of each frame at ``/contacts/pairs``, and the drawn layers
+#: only with ``record.drawn = true``, the openings' points at ``/world/openings``).
+SCHEMA_VERSION = 3
 #: Schema versions the reader understands.
-SUPPORTED_SCHEMA_VERSIONS: tuple[int, ...] = (1, 2)
+SUPPORTED_SCHEMA_VERSIONS: tuple[int, ...] = (1, 2, 3)
 
 #: Application id shared by every run, so one stored blueprint lays out every recording.
 APPLICATION_ID = "tigrain"
@@ -42,13 +44,17 @@ PATH_CONTACTS = "/world/contacts"
 PATH_SHAPE = "/grains/shape"
 PATH_POSE = "/grains/pose"
 PATH_OPENINGS = "/contacts/openings"
+#: The contacts of each frame (schema 3).
+PATH_PAIRS = "/contacts/pairs"
+#: The openings' drawn points (schema 3; before it, ``/contacts/openings`` held them).
+PATH_OPENINGS_DRAWN = "/world/openings"
 PATH_LOG = "/log"
 PATH_FIELDS = "/fields"
 #: The parents of the contact-count series and of the per-cycle values.
 PATH_CONTACT_SERIES = "/contacts"
 PATH_CYCLES = "/cycles"
 #: Entities whose data is float32 drawing only (the reader reads them on demand).
-DRAWN_PATHS = (PATH_GRAINS, PATH_CONTACTS)
+DRAWN_PATHS = (PATH_GRAINS, PATH_CONTACTS, PATH_OPENINGS_DRAWN)
 
 #: Where Rerun keeps the recording's properties.
 PROPERTIES_PATH = "/__properties"
