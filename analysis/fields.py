@@ -89,9 +89,9 @@ def grain_maps(run, cell: float | None = None, max_frames: int | None = None,
     the width. In each cell and frame:
 
     * ``coordination``: mean contacts per grain over the grains whose centroid is in the
-      cell (the per-grain ``contact_count`` of ``/grains/pose``, which counts grain and
-      boundary contacts; else grain-grain contacts from the ``/world/contacts`` segments);
-      NaN where no grain is;
+      cell (grain and boundary contacts: counted from ``/contacts/pairs``, or the per-grain
+      ``contact_count`` of ``/grains/pose`` in an older recording; else grain-grain contacts
+      from the ``/world/contacts`` segments); NaN where no grain is;
     * ``solid_fraction``: the fraction of ``samples_per_cell^2`` regularly spaced points of
       the cell that lie inside a grain.
 

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from tigrain.io.schema import (APPLICATION_ID, CYCLE_PATHS, DRAWN_PATHS, PATH_FIELDS, PATH_LOG, PATH_OPENINGS,
+from tigrain.io.schema import (APPLICATION_ID, CYCLE_PATHS, DRAWN_PATHS, DRAWN_SUFFIX, PATH_FIELDS, PATH_LOG, PATH_OPENINGS,
                                PATH_PAIRS, PATH_POSE, PATH_SCENE, PATH_SHAPE, PATH_SLEEPER, PATH_WALLS,
                                PATH_CONTACTS, PATH_GRAINS, PROPERTIES_PATH, RESERVED_PROPERTIES,
                                SAMPLE_PATHS, SUPPORTED_SCHEMA_VERSIONS, TIMELINE_CYCLE,
@@ -560,11 +560,17 @@ def load_run(path: str | os.PathLike[str]) -> Run:
 # ---------------------------------------------------------------------------------------------
 
 
+def recordings_in(folder: str | os.PathLike[str]) -> list[Path]:
+    """A folder's recordings: its ``*.rrd`` files, sorted by name, without the files of drawn
+    layers only (``*.drawn.rrd``, written by ``tigrain view --drawn-to``)."""
+    return sorted(q for q in Path(folder).glob("*.rrd") if q.is_file() and not q.name.endswith(DRAWN_SUFFIX))
+
+
 def _run_paths(paths_or_folder: str | os.PathLike[str] | Iterable[str | os.PathLike[str]]) -> list[Path]:
     if isinstance(paths_or_folder, (str, os.PathLike)):
         p = Path(paths_or_folder)
         if p.is_dir():
-            return sorted(p.glob("*.rrd"))
+            return recordings_in(p)
         return [p]
     return [Path(p) for p in paths_or_folder]
 

@@ -19,10 +19,12 @@ def smoke() -> bool:
 
 def recording_paths(spec: str) -> list[Path]:
     """Recording paths from a folder, a file, or several separated by os.pathsep."""
+    from .io import recordings_in
+
     paths: list[Path] = []
     for item in filter(None, spec.split(os.pathsep)):
         p = Path(item)
-        paths += sorted(p.glob("*.rrd")) if p.is_dir() else [p] if p.is_file() else []
+        paths += recordings_in(p) if p.is_dir() else [p] if p.is_file() else []
     return paths
 
 

@@ -81,11 +81,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def expand_runs(items: list[str]) -> list[Path]:
     """Recording paths from files and folders (each folder's ``*.rrd``, sorted), in order."""
+    from analysis.io import recordings_in
+
     paths: list[Path] = []
     for item in items:
         p = Path(item)
         if p.is_dir():
-            found = sorted(q for q in p.glob("*.rrd") if q.is_file())
+            found = recordings_in(p)
             if not found:
                 raise UserError(f"folder '{item}' holds no recordings (*.rrd)")
             paths.extend(found)

@@ -34,7 +34,7 @@ import rerun as rr
 from analysis.io import RecordingReadError, Run, load_run
 from apps.cli import UserError
 from tigrain.io.drawing import Drawing
-from tigrain.io.schema import APPLICATION_ID, PATH_OPENINGS_DRAWN, TIMELINE_TIME
+from tigrain.io.schema import APPLICATION_ID, DRAWN_SUFFIX, PATH_OPENINGS_DRAWN, TIMELINE_TIME
 from tigrain.io.viewer import has_display  # noqa: F401  (tests reach it as view.has_display)
 
 HELP = "open a recording in the Rerun viewer"
@@ -225,8 +225,9 @@ def main(args: argparse.Namespace) -> int:
     _check_port("--grpc-port", args.grpc_port)
     if args.drawn_to is not None:
         out = Path(args.drawn_to)
-        if out.suffix != ".rrd" or out.resolve() == path.resolve():
-            raise UserError(f"--drawn-to '{out}': give a new .rrd file beside the recording")
+        if not out.name.endswith(DRAWN_SUFFIX) or out.resolve() == path.resolve():
+            raise UserError(f"--drawn-to '{out}': give a file named *{DRAWN_SUFFIX} (a folder's "
+                            f"recordings leave those out), e.g. {path.with_suffix('').name}{DRAWN_SUFFIX}")
         if not needs_drawing(path):
             print(f"'{path}' has its drawn layers already; nothing written", file=sys.stderr)
             return 0

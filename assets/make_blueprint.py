@@ -2,7 +2,8 @@
 
 Run ``python assets/make_blueprint.py`` after changing the layout. Recordings carry the same
 blueprint themselves; the ``.rbl`` file is for opening several runs at once
-(``rerun assets/blueprint.rbl runs/*.rrd``) or resetting a viewer's layout.
+(``rerun assets/blueprint.rbl runs/*.rrd``, with each run's drawn layers from ``tigrain view
+RUN.rrd --drawn-to RUN.drawn.rrd`` to see the grains) or resetting a viewer's layout.
 """
 
 from __future__ import annotations

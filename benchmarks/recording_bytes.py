@@ -5,8 +5,9 @@
 Every chunk of the recording is read back (Rerun's ``RrdReader``), written again as one Arrow
 IPC stream (its uncompressed size) and compressed with LZ4 (about what the file stores:
 Rerun compresses each message with LZ4). The entities are grouped as the recording
-contract groups them (``docs/recording.md``): the drawn frames (``/world/**``), the exact
-poses (``/grains/pose``), the contact openings, the scalar series on ``time`` and on
+contract groups them (``docs/recording.md``): the drawn frames (``/world/**``, in a file
+written with ``record.drawn``), the exact poses (``/grains/pose``), each frame's contacts
+(``/contacts/pairs``), the contact openings, the scalar series on ``time`` and on
 ``cycle``, the set-up's series, the fields, and the rest (scene, properties, blueprint,
 log). Per group: chunks, rows, bytes uncompressed and after LZ4, and its share of the
 file, with the cycles the recording holds to give bytes per cycle. ``--columns N`` also
@@ -26,7 +27,7 @@ from pathlib import Path
 import pyarrow as pa
 import rerun as rr
 
-from tigrain.io.schema import PATH_FIELDS, PATH_OPENINGS, PATH_POSE
+from tigrain.io.schema import PATH_FIELDS, PATH_OPENINGS, PATH_PAIRS, PATH_POSE
 
 
 def group_of(entity: str) -> str:
@@ -34,6 +35,8 @@ def group_of(entity: str) -> str:
         return "frames: drawn (/world/**)"
     if entity == PATH_POSE:
         return "frames: exact poses (/grains/pose)"
+    if entity == PATH_PAIRS:
+        return "frames: contacts (/contacts/pairs)"
     if entity == PATH_OPENINGS:
         return "contact openings"
     if entity.startswith("/cycles"):

@@ -634,6 +634,7 @@ def test_connect_streams_to_a_running_server(tmp_path):
     port = free_port()
     received = tmp_path / "received.rrd"
     from apps.view import rerun_command
+    from test_determinism import _equal
 
     server = subprocess.Popen(
         rerun_command() + ["--serve-grpc", "--bind", "127.0.0.1", "--port", str(port), "--save", str(received)],
@@ -653,6 +654,10 @@ def test_connect_streams_to_a_running_server(tmp_path):
             rec = Recorder(tmp_path / "local.rrd", scene={"name": "live"}, scene_toml="", version="0",
                            schema_version=1, connect=f"rerun+http://127.0.0.1:{port}/proxy")
         rec.log_series(np.arange(5) * 0.1, {"/sleeper/settlement": np.arange(5.0)})
+        square = np.array([[[-1, -1], [1, -1], [1, 1], [-1, 1]]], dtype=float) * 1e-3
+        rec.log_geometry_static(square, np.array([4]), 0.01, 0.01)
+        rec.log_frame(0.1, np.array([[2e-3, 1e-3]]), np.zeros(1), sleeper_y=5e-3,
+                      contact_pairs=np.array([[0, 1]]))
         rec.close()
         deadline = time.monotonic() + 10
         while True:  # the server writes what it received
@@ -666,6 +671,9 @@ def test_connect_streams_to_a_running_server(tmp_path):
             time.sleep(0.2)
         assert run.recording_id == load_run(tmp_path / "local.rrd").recording_id
         np.testing.assert_array_equal(run.settlement[1], np.arange(5.0))
+        # the live viewer gets the drawn layers, the file (record.drawn false) does not
+        assert "/world/grains" in run.entities() and "/world/grains" not in load_run(tmp_path / "local.rrd").entities()
+        assert _equal(run.grain_frames(), load_run(tmp_path / "local.rrd").grain_frames())
     finally:
         server.terminate()
         server.wait(timeout=10)

@@ -117,8 +117,11 @@ def test_a_recording_without_drawn_layers_is_drawn_first(with_frames, monkeypatc
     assert cmd[:-1] == view.rerun_command() + [str(with_frames)] and cmd[-1].endswith("frames.drawn.rrd")
     assert existed and not Path(cmd[-1]).exists()
     kept = with_frames.with_name("kept.drawn.rrd")
+    assert cli.main(["view", str(with_frames), "--drawn-to", str(with_frames.with_name("kept.rrd"))]) == 2
     assert cli.main(["view", str(with_frames), "--drawn-to", str(kept)]) == 0
     assert f"rerun {with_frames} {kept}" in capsys.readouterr().err
+    from analysis.io import recordings_in
+    assert recordings_in(with_frames.parent) == [with_frames]  # a folder's runs leave it out
     import rerun as rr
     store = rr.chunk.RrdReader(kept).recordings()[0]
     assert store.recording_id == load_run(with_frames).recording_id

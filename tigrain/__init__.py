@@ -5,7 +5,7 @@ Importing the package is cheap: Taichi is initialised only by ``tigrain.runtime`
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 from .io.schema import SCHEMA_VERSION  # noqa: E402  (the recording contract's version)
 

@@ -48,6 +48,9 @@ PATH_OPENINGS = "/contacts/openings"
 PATH_PAIRS = "/contacts/pairs"
 #: The openings' drawn points (schema 3; before it, ``/contacts/openings`` held them).
 PATH_OPENINGS_DRAWN = "/world/openings"
+#: How a file of drawn layers only (``tigrain view RUN.rrd --drawn-to RUN.drawn.rrd``) is
+#: named: a folder's recordings leave such files out.
+DRAWN_SUFFIX = ".drawn.rrd"
 PATH_LOG = "/log"
 PATH_FIELDS = "/fields"
 #: The parents of the contact-count series and of the per-cycle values.
