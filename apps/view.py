@@ -181,7 +181,6 @@ def write_drawn(run_path: str | os.PathLike[str], out: str | os.PathLike[str],
             for path, archetypes in drawing.frame(pos, ang, y, value, pairs, count):
                 rec.log(path, *archetypes, strict=True)
             if k % 500 == 499:
-                f.write(stream.read(flush=True) or b"")
                 if progress and time.monotonic() - last > 5.0:
                     last = time.monotonic()
                     print(f"[draw] frame {k + 1:,}/{frames:,}, {last - started:.0f} s",
@@ -192,7 +191,7 @@ def write_drawn(run_path: str | os.PathLike[str], out: str | os.PathLike[str],
             rec.send_columns(PATH_OPENINGS_DRAWN,
                              indexes=[rr.TimeColumn(TIMELINE_TIME, duration=times.astype("timedelta64[ns]"))],
                              columns=drawing.openings(opos, opairs, lengths), strict=True)
-        f.write(stream.read(flush=True) or b"")
+        f.write(stream.read(flush=True) or b"")  # one stream, ending in Rerun's footer (each read is a whole stream)
         rec.disconnect()
     return out_path
 

@@ -160,10 +160,9 @@ def test_the_drawn_layers_change_no_value_and_are_drawn_again_the_same(run, tmp_
     """A real run with ``record.drawn = true`` records every value the same as without it
     (only the scene's key differs), and ``tigrain view``'s drawing of the lean file gives its
     drawn layers bit for bit."""
-    from test_determinism import _equal, recorded_data
-    from test_recorder import _drawn_rows
-
     from apps.view import write_drawn
+    from benchmarks.drawn_layers import EXACT, drawn_components
+    from test_determinism import _equal, recorded_data
 
     full = load_run(recording(tmp_path_factory, "short_drawn", SHORT[1] + ("--set", "record.drawn=true")))
     assert full.scene["record.drawn"] is True and run.scene["record.drawn"] is False
@@ -174,9 +173,9 @@ def test_the_drawn_layers_change_no_value_and_are_drawn_again_the_same(run, tmp_
     for key in lean_data:
         assert _equal(lean_data[key], full_data[key]), key
     assert run.path.stat().st_size < full.path.stat().st_size
-    made, live = _drawn_rows(write_drawn(run.path, tmp_path / "short.drawn.rrd", progress=False)), _drawn_rows(full.path)
-    assert set(made) == set(live) == {"/world/grains", "/world/contacts", "/world/sleeper", "/world/openings"}
-    for entity, rows in made.items():
-        assert rows.keys() == live[entity].keys(), entity
-        for t, row in rows.items():
-            assert all(row[name] == live[entity][t][name] for name in row), (entity, t)
+    made = drawn_components(write_drawn(run.path, tmp_path / "short.drawn.rrd", progress=False))
+    live = drawn_components(full.path)
+    assert {entity for entity, _ in made} == {"/world/grains", "/world/contacts", "/world/sleeper", "/world/openings"}
+    assert set(made) == set(live) - EXACT
+    for key, table in made.items():
+        assert len(table) and table.equals(live[key]), key

@@ -746,40 +746,13 @@ def test_a_completed_recording_is_compacted_with_every_value_kept(tmp_path):
     assert a.summary == b.summary and a.scene_toml == b.scene_toml
 
 
-def _drawn_rows(path: Path) -> dict[str, dict[int, dict[str, object]]]:
-    """The drawn entities' rows of a file (``/world/**`` but the walls): entity -> time ns ->
-    component -> value."""
-    import warnings
-
-    import rerun as rr
-
-    out: dict[str, dict[int, dict[str, object]]] = {}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        reader = rr.chunk.RrdReader(path)
-        for store in reader.recordings():
-            for chunk in reader.stream(store=store):
-                if chunk.is_static or not chunk.entity_path.startswith("/world/"):
-                    continue
-                batch = chunk.to_record_batch()
-                times = batch.column("time").cast(pa.int64()).to_pylist()
-                data = [f.name for f in batch.schema if (f.metadata or {}).get(b"rerun:kind") == b"data"]
-                rows = out.setdefault(chunk.entity_path, {})
-                for r, t in enumerate(times):
-                    row = rows.setdefault(t, {})
-                    for name in data:
-                        value = batch.column(name)[r].as_py()
-                        if value is not None:
-                            row[name] = value
-    return out
-
-
 def test_drawn_layers_are_made_from_the_exact_data(tmp_path):
     """Without ``record.drawn`` the file keeps the exact data only and reads back the same as
     one with the drawn layers; ``write_drawn`` makes those layers afterwards from the exact
     data, every drawn value as the recorder drew it live, bit for bit."""
-    from test_determinism import _equal
     from apps.view import write_drawn
+    from benchmarks.drawn_layers import EXACT, drawn_components
+    from test_determinism import _equal
 
     lean, full, drawn = tmp_path / "lean.rrd", tmp_path / "full.rrd", tmp_path / "lean.drawn.rrd"
     write_run(lean, n_frames=12)
@@ -792,16 +765,11 @@ def test_drawn_layers_are_made_from_the_exact_data(tmp_path):
     assert lean.stat().st_size < full.stat().st_size
 
     write_drawn(lean, drawn, progress=False)
-    made, live = _drawn_rows(drawn), _drawn_rows(full)
-    assert set(made) == {"/world/grains", "/world/contacts", "/world/sleeper", "/world/openings"}
-    assert set(made) == set(live)
-    for entity, rows in made.items():
-        assert sorted(rows) == sorted(live[entity]), entity
-        for t, row in rows.items():
-            exact = {"y"} if entity == "/world/sleeper" else set()  # the exact height: in the lean file
-            assert set(row) == set(live[entity][t]) - exact, (entity, t)
-            for name, value in row.items():
-                assert value == live[entity][t][name], (entity, t, name)
+    made, live = drawn_components(drawn), drawn_components(full)
+    assert {entity for entity, _ in made} == {"/world/grains", "/world/contacts", "/world/sleeper", "/world/openings"}
+    assert set(made) == set(live) - EXACT  # the exact sleeper height: in the lean file itself
+    for key, table in made.items():
+        assert len(table) and table.equals(live[key]), key
     # the viewer merges the two files: one recording
     import rerun as rr
     assert rr.chunk.RrdReader(drawn).recordings()[0].recording_id == a.recording_id
