@@ -695,21 +695,25 @@ def test_geometry_reads_the_walls_of_schema_1(tmp_path, monkeypatch):
 
 def test_expected_bytes_is_the_main_jobs_measured_budget():
     """The estimate a sweep prints before it starts (tigrain.io.size) gives the main job the
-    323 MB docs/recording.md measured, and scales with frames, grains and openings."""
+    167 MB docs/recording.md measured while it ran, and scales with frames, grains, openings
+    and the drawn layers."""
     import dataclasses
 
     from tigrain.io.size import expected_bytes
     from tigrain.scene import load_scene
 
     main = load_scene(Path(__file__).resolve().parent.parent / "assets/scenes/partial.toml")
-    assert main.load.cycles == 1000 and 320e6 < expected_bytes(main) < 327e6
+    assert main.load.cycles == 1000 and 165e6 < expected_bytes(main) < 170e6
     setup = expected_bytes(main, 0)  # the set-up's frames and the once-a-run entities
     assert 0 < setup < 2e6
     assert abs(100 * (expected_bytes(main, 10) - setup) - (expected_bytes(main) - setup)) < 100
-    fewer = dataclasses.replace(main, record=dataclasses.replace(main.record, frames_per_cycle=2))
-    quiet = dataclasses.replace(main, record=dataclasses.replace(main.record, openings=False))
-    assert expected_bytes(fewer) < 0.5 * expected_bytes(main)
-    assert 0.75 * expected_bytes(main) < expected_bytes(quiet) < 0.85 * expected_bytes(main)
+    record = main.record
+    fewer = dataclasses.replace(main, record=dataclasses.replace(record, frames_per_cycle=2))
+    quiet = dataclasses.replace(main, record=dataclasses.replace(record, openings=False))
+    drawn = dataclasses.replace(main, record=dataclasses.replace(record, drawn=True))
+    assert expected_bytes(fewer) < 0.65 * expected_bytes(main)  # the frames: half the file
+    assert 0.65 * expected_bytes(main) < expected_bytes(quiet) < 0.8 * expected_bytes(main)
+    assert 2 * expected_bytes(main) < expected_bytes(drawn) < 2.3 * expected_bytes(main)
 
 
 def test_a_completed_recording_is_compacted_with_every_value_kept(tmp_path):
