@@ -1,8 +1,9 @@
 """How a recording looks: colours, the grains' outlines in the world, the viewer's blueprint.
 
-Drawn geometry (``/world/**``) is for the viewer only (float32); the exact values live in
-other entities (``docs/recording.md``). Rerun's 2D views draw y downwards: the recorder
-flips ``/world`` and ``/contacts/openings`` for the view only.
+Drawn geometry (``/world/**``) is for the viewer only (float32, made by
+:mod:`tigrain.io.drawing`); the exact values live in other entities (``docs/recording.md``).
+Rerun's 2D views draw y downwards: the recorder flips ``/world`` for the view only (schemas 1
+and 2 also flipped ``/contacts/openings``, which held the openings' points).
 """
 
 from __future__ import annotations
@@ -90,7 +91,8 @@ def dashed_segments(p0: tuple[float, float], p1: tuple[float, float], n_dashes: 
 def make_blueprint() -> rrb.Blueprint:
     """The viewer layout for every tigrain recording (the one definition; assets/blueprint.rbl is built from it).
 
-    Left: the layer (``/world/**`` and the contact openings) above tabs with the log, the scene,
+    Left: the layer (``/world/**``, and ``/contacts/openings`` for a recording of schema 1 or 2)
+    above tabs with the log, the scene,
     the run status and the fields. Right: settlement, force, acceleration, contact counts on
     ``time`` and the per-cycle values. The time panel starts on the ``time`` timeline.
     """
