@@ -192,7 +192,7 @@ def test_quick_sweep_on_a_hand_started_cluster_survives_a_killed_worker(hand_clu
     assert (f"workers lost: 1; runs they held, redone: 1 ({killed}); worker time lost: "
             in stdout)
     assert not list(out.glob("*.ckpt.npz"))
-    # the disk it said it would take (tigrain.io.size: a short quick run, 1.7-1.8 times)
+    # the disk it said it would take (tigrain.io.size; a short quick run writes more than it)
     from tigrain.io.size import expected_bytes
     from tigrain.scene import load_scene
 
