@@ -463,3 +463,39 @@ def test_recorder_continues_a_file_at_its_flush_lengths(tmp_path):
     np.testing.assert_allclose(values, np.arange(30) * 1e-3, rtol=0, atol=1e-15)
     np.testing.assert_allclose(times, np.arange(30) * 1e-3, rtol=0, atol=1e-9)
     assert run.cycle_settlement[0].tolist() == [1, 2]
+
+
+def test_a_continued_recording_draws_its_frames_as_one_written_in_one_go(tmp_path):
+    """With ``drawn=True`` the colour range (residual displacement) goes on from the state a
+    checkpoint keeps (``Recorder.state``): the continued file's drawn layers equal those of
+    the file written by one recorder, bit for bit."""
+    from benchmarks.drawn_layers import drawn_components
+    from tigrain.io.recorder import Recorder
+
+    rng = np.random.default_rng(5)
+    square = np.array([[[-1, -1], [1, -1], [1, 1], [-1, 1]]] * 3, dtype=float) * 1e-3
+    pos = rng.uniform(0.002, 0.008, size=(8, 3, 2))
+    value = rng.normal(0.0, 1e-4, size=(8, 3)) * np.arange(1, 9)[:, None]  # a widening range
+    kw = dict(scene={"name": "r"}, scene_toml="", version="0", schema_version=3, drawn=True)
+
+    def frames(rec, ks):
+        rec.log_geometry_static(square, np.array([4, 4, 4]), 0.01, 0.01)
+        for k in ks:
+            rec.log_frame(k * 0.01, pos[k], np.zeros(3), sleeper_y=9e-3, grain_value=value[k],
+                          contact_pairs=np.array([[0, 1], [2, 3]]))
+
+    whole = tmp_path / "whole.rrd"
+    with Recorder(whole, **kw) as rec:
+        frames(rec, range(8))
+    parts = tmp_path / "parts.rrd"
+    rec = Recorder(parts, **kw)
+    frames(rec, range(4))
+    kept, state = rec.flush(pin=True), rec.state()
+    rec.close("interrupted", ok=False)
+    with Recorder(parts, recording_id=rec.recording_id, append_after=kept, **kw) as rec:
+        rec.restore_state(state)
+        frames(rec, range(4, 8))
+    a, b = drawn_components(whole), drawn_components(parts)
+    assert a.keys() == b.keys() and ("/world/grains", "LineStrips2D:colors") in a
+    for key in a:
+        assert a[key].equals(b[key]), key
