@@ -16,7 +16,7 @@ SUBCOMMANDS = {
     "sweep": "run a grid of scenes (batched, parallel, resumable)",
     "analyze": "fit settlement laws and causality on recordings",
     "render": "draw a recording's frames off-screen, as PNGs or a video",
-    "view": "open a recording in the Rerun viewer",
+    "view": "open recordings in the Rerun viewer",
     "bench": "measure engine speed (grain-steps per second)",
 }
 

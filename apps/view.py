@@ -1,4 +1,4 @@
-"""``tigrain view RUN.rrd``: open a recording in the Rerun viewer.
+"""``tigrain view RUN.rrd [MORE.rrd ...]``: open recordings in the Rerun viewer, together.
 
 The viewer binary ships in the rerun-sdk wheel (what ``python -m rerun`` runs). A native window needs a
 display; without one (no DISPLAY / WAYLAND_DISPLAY on Linux) the command says what to do
@@ -37,11 +37,11 @@ from tigrain.io.drawing import Drawing
 from tigrain.io.schema import APPLICATION_ID, DRAWN_SUFFIX, PATH_OPENINGS_DRAWN, TIMELINE_TIME
 from tigrain.io.viewer import has_display  # noqa: F401  (tests reach it as view.has_display)
 
-HELP = "open a recording in the Rerun viewer"
+HELP = "open recordings in the Rerun viewer"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("run", help="recording file (.rrd)")
+    parser.add_argument("run", nargs="+", help="recording file(s) (.rrd; a blueprint .rbl too), opened together")
     parser.add_argument(
         "--web",
         action="store_true",
@@ -197,10 +197,16 @@ def write_drawn(run_path: str | os.PathLike[str], out: str | os.PathLike[str],
 
 
 def needs_drawing(path: Path) -> bool:
-    """True for a recording without its drawn layers (schema 3 and ``record.drawn`` false)."""
+    """True for a tigrain recording without its drawn layers (schema 3 and ``record.drawn``
+    false); False for anything else the viewer opens as it is (a blueprint, another
+    application's recording)."""
+    if path.suffix != ".rrd":
+        return False
     try:
         run = Run(path, static_only=True)
-    except (RecordingReadError, OSError) as exc:
+    except RecordingReadError:
+        return False
+    except OSError as exc:
         raise UserError(f"cannot read '{path}': {exc}") from None
     has_grains = "/grains/shape" in run.entities()  # a recording without frames has nothing to draw
     return has_grains and run.schema_version >= 3 and not run.scene.get("record.drawn", False)
@@ -212,48 +218,58 @@ def draw(path: Path, out: Path) -> Path:
     return write_drawn(path, out)
 
 
-def main(args: argparse.Namespace) -> int:
-    path = Path(args.run)
+def _checked(item: str) -> Path:
+    path = Path(item)
     if not path.exists():
         raise UserError(f"recording '{path}' does not exist")
     if path.is_dir():
-        raise UserError(f"'{path}' is a folder; give one recording (.rrd)")
+        raise UserError(f"'{path}' is a folder; give recordings (.rrd), e.g. '{path}'/*.rrd")
     if path.suffix not in (".rrd", ".rbl"):
         raise UserError(f"'{path}' is not a Rerun file (.rrd)")
+    return path
+
+
+def main(args: argparse.Namespace) -> int:
+    paths = [_checked(item) for item in args.run]
     _check_port("--web-port", args.web_port)
     _check_port("--grpc-port", args.grpc_port)
     if args.drawn_to is not None:
-        out = Path(args.drawn_to)
+        if len(paths) != 1:
+            raise UserError("--drawn-to takes one recording")
+        path, out = paths[0], Path(args.drawn_to)
         if not out.name.endswith(DRAWN_SUFFIX) or out.resolve() == path.resolve():
             raise UserError(f"--drawn-to '{out}': give a file named *{DRAWN_SUFFIX} (a folder's "
                             f"recordings leave those out), e.g. {path.with_suffix('').name}{DRAWN_SUFFIX}")
         if not needs_drawing(path):
-            print(f"'{path}' has its drawn layers already; nothing written", file=sys.stderr)
+            print(f"'{path}' has its drawn layers already (or is no tigrain recording); nothing written",
+                  file=sys.stderr)
             return 0
         draw(path, out)
         print(f"wrote '{out}'; open both: rerun {path} {out}", file=sys.stderr)
         return 0
     if not args.web and not has_display():
-        print(no_display_message(path, args.web_port, args.grpc_port), file=sys.stderr)
+        print(no_display_message(paths[0], args.web_port, args.grpc_port), file=sys.stderr)
         return 1
-    folder = tempfile.mkdtemp(prefix="tigrain-view-") if needs_drawing(path) else None
+    to_draw = [p for p in paths if needs_drawing(p)]
+    folder = tempfile.mkdtemp(prefix="tigrain-view-") if to_draw else None
     try:
-        files = [str(path)]
-        if folder is not None:
-            files.append(str(draw(path, Path(folder) / f"{path.stem}.drawn.rrd")))
-        return _open(args, path, files)
+        files = [str(p) for p in paths]
+        for k, path in enumerate(to_draw):  # numbered: two runs may share a file name
+            files.append(str(draw(path, Path(folder) / f"{k}-{path.stem}{DRAWN_SUFFIX}")))
+        return _open(args, paths, files)
     finally:
         if folder is not None:
             shutil.rmtree(folder, ignore_errors=True)
 
 
-def _open(args: argparse.Namespace, path: Path, files: list[str]) -> int:
+def _open(args: argparse.Namespace, paths: list[Path], files: list[str]) -> int:
     if args.web:
         cmd = rerun_command() + [
             "--serve-web", "--bind", "127.0.0.1",
             "--web-viewer-port", str(args.web_port), "--port", str(args.grpc_port), *files,
         ]
-        print(f"serving '{path}' on loopback; open {web_url(args.web_port, args.grpc_port)}", file=sys.stderr, flush=True)
+        named = ", ".join(f"'{p}'" for p in paths)
+        print(f"serving {named} on loopback; open {web_url(args.web_port, args.grpc_port)}", file=sys.stderr, flush=True)
         print("(Ctrl-C stops the server)", file=sys.stderr, flush=True)
         return _serve(cmd)
 

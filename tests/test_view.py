@@ -130,6 +130,27 @@ def test_a_recording_without_drawn_layers_is_drawn_first(with_frames, monkeypatc
     assert cli.main(["view", str(with_frames), "--drawn-to", str(with_frames)]) == 2
 
 
+def test_several_recordings_open_together_each_drawn(with_frames, recording, tmp_path, monkeypatch):
+    """Recordings open together (one viewer, one blueprint), each one without its drawn
+    layers drawn first; a blueprint and another application's recording are passed as they are."""
+    import rerun as rr
+
+    monkeypatch.setattr(sys, "platform", "linux")
+    monkeypatch.setenv("DISPLAY", ":99")
+    other = tmp_path / "other.rrd"
+    rr.RecordingStream("someone_else").save(str(other))
+    blueprint = Path(__file__).resolve().parents[1] / "assets" / "blueprint.rbl"
+    seen = []
+    monkeypatch.setattr(subprocess, "call", lambda cmd: seen.append(cmd) or 0)
+    items = [blueprint, with_frames, recording, other, with_frames]
+    assert cli.main(["view", *map(str, items)]) == 0
+    (cmd,) = seen
+    given, drawn = cmd[len(view.rerun_command()):][:5], cmd[len(view.rerun_command()) + 5:]
+    assert given == [str(p) for p in items]
+    assert [Path(d).name for d in drawn] == ["0-frames.drawn.rrd", "1-frames.drawn.rrd"]
+    assert cli.main(["view", str(with_frames), str(recording), "--drawn-to", str(tmp_path / "x.drawn.rrd")]) == 2
+
+
 def test_web_url_is_loopback():
     url = view.web_url(9090, 9876)
     assert url.startswith("http://127.0.0.1:9090/?url=")
