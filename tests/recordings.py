@@ -61,13 +61,15 @@ def recording(tmp_path_factory: pytest.TempPathFactory, name: str, args: tuple[s
         return _cache[key]
     path = folder(tmp_path_factory) / f"{name}.rrd"
     with locked(path.with_suffix(".lock")):  # another worker may be making it
-        _make(path, args)
+        make(path, args)
     _cache[key] = path
     return path
 
 
-def _make(path: Path, args: tuple[str, ...]) -> None:
-    """Make the recording ``path`` unless it is there with the same arguments."""
+def make(path: Path, args: tuple[str, ...]) -> None:
+    """Make the recording ``path`` unless it is there with the same arguments (a recording
+    that must stay out of the shared folder, which the notebooks' tests read whole, is made
+    with this in a folder of its own)."""
     note = path.with_suffix(".args")
     wanted = " ".join(args)
     if not (path.exists() and note.exists() and note.read_text() == wanted):

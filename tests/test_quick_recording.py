@@ -13,7 +13,7 @@ import tigrain
 import pytest
 
 from analysis.io import load_run
-from recordings import SHORT, recording
+from recordings import SHORT, make, recording
 from tigrain.io.schema import ENERGY_PATHS
 
 SCALARS_ON_TIME = {
@@ -156,7 +156,7 @@ def test_the_printed_summary_agrees_with_the_recording(run, tmp_path_factory):
     assert ("negative: a gain" in loss) == loss.startswith("-")
 
 
-def test_the_drawn_layers_change_no_value_and_are_drawn_again_the_same(run, tmp_path_factory, tmp_path):
+def test_the_drawn_layers_change_no_value_and_are_drawn_again_the_same(run, tmp_path):
     """A real run with ``record.drawn = true`` records every value the same as without it
     (only the scene's key differs), and ``tigrain view``'s drawing of the lean file gives its
     drawn layers bit for bit."""
@@ -164,7 +164,9 @@ def test_the_drawn_layers_change_no_value_and_are_drawn_again_the_same(run, tmp_
     from benchmarks.drawn_layers import EXACT, drawn_components
     from test_determinism import _equal, recorded_data
 
-    full = load_run(recording(tmp_path_factory, "short_drawn", SHORT[1] + ("--set", "record.drawn=true")))
+    drawn_path = tmp_path / "short_drawn.rrd"  # not in the shared folder: the notebooks read it whole
+    make(drawn_path, SHORT[1] + ("--set", "record.drawn=true"))
+    full = load_run(drawn_path)
     assert full.scene["record.drawn"] is True and run.scene["record.drawn"] is False
     lean_data, full_data = recorded_data(run), recorded_data(full)
     for key in ("scene", "scene toml"):
