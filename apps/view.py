@@ -131,11 +131,11 @@ def _ns(t: np.ndarray) -> np.ndarray:
     return np.rint(np.asarray(t) * 1e9).astype(np.int64)
 
 
-def _frames(run: Any) -> Iterator[tuple[int, np.ndarray, np.ndarray, float | None,
-                                        np.ndarray | None, np.ndarray | None, np.ndarray | None]]:
-    """Each frame of a recording, in time order: (t ns, pos, angle, sleeper y, value,
-    pairs, count), the optional parts None where the frame has none."""
-    t, pos, ang = run.grain_frames()
+def _frames(run: Any, t: np.ndarray, pos: np.ndarray, ang: np.ndarray) -> Iterator[
+        tuple[int, np.ndarray, np.ndarray, float | None, np.ndarray | None, np.ndarray | None,
+              np.ndarray | None]]:
+    """Each frame of a recording (its ``grain_frames()``), in time order: (t ns, pos, angle,
+    sleeper y, value, pairs, count), the optional parts None where the frame has none."""
     ns = _ns(t)
     values = run.pose_component("value", np.float64)
     counts = run.pose_component("contact_count", np.int64)
@@ -175,15 +175,15 @@ def write_drawn(run_path: str | os.PathLike[str], out: str | os.PathLike[str],
         if isinstance(start, int):  # the run's, not this stream's own
             rec.send_recording_start_time_nanos(start)
         started = last = time.monotonic()
-        frames = len(run.grain_frames()[0])
-        for k, (t_ns, pos, ang, y, value, pairs, count) in enumerate(_frames(run)):
+        t, positions, angles = run.grain_frames()
+        for k, (t_ns, pos, ang, y, value, pairs, count) in enumerate(_frames(run, t, positions, angles)):
             rec.set_time(TIMELINE_TIME, duration=np.timedelta64(t_ns, "ns"))
             for path, archetypes in drawing.frame(pos, ang, y, value, pairs, count):
                 rec.log(path, *archetypes, strict=True)
             if k % 500 == 499:
                 if progress and time.monotonic() - last > 5.0:
                     last = time.monotonic()
-                    print(f"[draw] frame {k + 1:,}/{frames:,}, {last - started:.0f} s",
+                    print(f"[draw] frame {k + 1:,}/{len(t):,}, {last - started:.0f} s",
                           file=sys.stderr, flush=True)
         ot, opos, opairs = run.openings()
         if len(ot):
