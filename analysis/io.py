@@ -28,11 +28,13 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from tigrain.io.schema import (APPLICATION_ID, CYCLE_PATHS, DRAWN_PATHS, DRAWN_SUFFIX, PATH_FIELDS, PATH_LOG, PATH_OPENINGS,
-                               PATH_PAIRS, PATH_POSE, PATH_SCENE, PATH_SHAPE, PATH_SLEEPER, PATH_WALLS,
-                               PATH_CONTACTS, PATH_GRAINS, PROPERTIES_PATH, RESERVED_PROPERTIES,
-                               SAMPLE_PATHS, SUPPORTED_SCHEMA_VERSIONS, TIMELINE_CYCLE,
-                               TIMELINE_TIME)
+from tigrain.io.drawing import Drawing
+from tigrain.io.fields import contact_counts
+from tigrain.io.schema import (APPLICATION_ID, CYCLE_PATHS, DRAWN_PATHS, DRAWN_SUFFIX,
+                               PATH_CONTACTS, PATH_FIELDS, PATH_GRAINS, PATH_LOG, PATH_OPENINGS,
+                               PATH_PAIRS, PATH_POSE, PATH_SCENE, PATH_SHAPE, PATH_SLEEPER,
+                               PATH_WALLS, PROPERTIES_PATH, RESERVED_PROPERTIES, SAMPLE_PATHS,
+                               SUPPORTED_SCHEMA_VERSIONS, TIMELINE_CYCLE, TIMELINE_TIME)
 
 from ._chunks import (_ROW_ID, RecordingReadError, _as_numpy, _merge_static, _plain, _plain_dict,
                       _Source, _Temporal)
@@ -349,8 +351,7 @@ class Run:
         if not tab.has(component):
             return [None] * frames
         v, n = tab.lists(component, dtype)
-        _, count = tab.lists("x", np.float64)
-        ids = self._pose_ids(tab, frames, int(count[0]) if frames else 0)
+        ids = self._pose_ids(tab, frames, int(n.max(initial=0)))  # a frame that has it has every grain
         starts = np.concatenate([[0], np.cumsum(n)[:-1]]).astype(np.int64)
         out: list[np.ndarray | None] = []
         for k in range(frames):
@@ -384,8 +385,6 @@ class Run:
         tab = self._temporal(PATH_POSE, TIMELINE_TIME)
         if tab.has("contact_count") or not self.has_contact_pairs():
             return self._grain_component("contact_count", np.int64)
-        from tigrain.io.drawing import contact_counts
-
         t, pairs = self.contact_pairs()
         n = len(self.grain_shapes()[1])
         return t, np.stack([contact_counts(p, n) for p in pairs]) if len(pairs) else np.zeros((0, n), np.int64)
@@ -431,8 +430,6 @@ class Run:
         vertex repeated), read from the file, or drawn from the poses as the recorder draws
         them (:class:`tigrain.io.drawing.Drawing`) when the file has no drawn layers."""
         if PATH_GRAINS not in self._timelines:
-            from tigrain.io.drawing import Drawing
-
             t, pos, ang = self._frames_cached()
             verts, nverts = self.grain_shapes()
             drawing = Drawing(verts, nverts, (0.0, 0.0))
@@ -466,11 +463,11 @@ class Run:
         if self.has_contact_pairs():
             t, pos, _ = self._frames_cached()
             tp, pairs = self.contact_pairs()
-            frame_of = {int(v): k for k, v in enumerate(np.rint(t * 1e9).astype(np.int64))}
+            frame_of = {tk: k for k, tk in enumerate(t.tolist())}  # the pairs' frame: same time
             n = pos.shape[1]
             out = []
-            for tk, ij in zip(np.rint(tp * 1e9).astype(np.int64), pairs):
-                p = pos[frame_of[int(tk)]]
+            for tk, ij in zip(tp.tolist(), pairs):
+                p = pos[frame_of[tk]]
                 g = ij[(ij[:, 0] < n) & (ij[:, 1] < n)]
                 out.append(np.stack([p[g[:, 0]], p[g[:, 1]]], axis=1))
             return tp, out

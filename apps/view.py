@@ -136,20 +136,18 @@ def _frames(run: Any, t: np.ndarray, pos: np.ndarray, ang: np.ndarray) -> Iterat
               np.ndarray | None]]:
     """Each frame of a recording (its ``grain_frames()``), in time order: (t ns, pos, angle,
     sleeper y, value, pairs, count), the optional parts None where the frame has none."""
-    ns = _ns(t)
     values = run.pose_component("value", np.float64)
     counts = run.pose_component("contact_count", np.int64)
-    pairs: dict[int, np.ndarray] = {}
+    pairs: dict[float, np.ndarray] = {}  # by time: logged with their frame, at its time
     if run.has_contact_pairs():
         tp, per_frame = run.contact_pairs()
-        pairs = dict(zip(_ns(tp).tolist(), per_frame))
-    sleeper: dict[int, float] = {}
+        pairs = dict(zip(tp.tolist(), per_frame))
+    sleeper: dict[float, float] = {}
     if run.has_sleeper_frames():
         ts, ys = run.sleeper_frames()
-        sleeper = dict(zip(_ns(ts).tolist(), ys.tolist()))
-    for k in range(len(t)):
-        key = int(ns[k])
-        yield key, pos[k], ang[k], sleeper.get(key), values[k], pairs.get(key), counts[k]
+        sleeper = dict(zip(ts.tolist(), ys.tolist()))
+    for k, (tk, ns) in enumerate(zip(t.tolist(), _ns(t).tolist())):
+        yield ns, pos[k], ang[k], sleeper.get(tk), values[k], pairs.get(tk), counts[k]
 
 
 def write_drawn(run_path: str | os.PathLike[str], out: str | os.PathLike[str],

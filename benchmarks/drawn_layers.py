@@ -54,6 +54,19 @@ def drawn_components(path: Path) -> dict[tuple[str, str], pa.Table]:
     return out
 
 
+def differences(drawn: Path, live: Path) -> list[str]:
+    """What differs between the drawn layers of ``drawn`` (drawn afterwards) and of ``live``
+    (a run written with ``record.drawn``), one line each; empty: the same bits. A component
+    with no rows counts as a difference."""
+    made = drawn_components(drawn)
+    kept = {k: v for k, v in drawn_components(live).items() if k not in EXACT}
+    out = [f"{k[0]} {k[1]}: only drawn afterwards" for k in sorted(set(made) - set(kept))]
+    out += [f"{k[0]} {k[1]}: only live" for k in sorted(set(kept) - set(made))]
+    out += [f"{k[0]} {k[1]}: DIFFERENT" for k in sorted(set(made) & set(kept))
+            if not len(made[k]) or not made[k].equals(kept[k])]
+    return out
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("run", type=Path, help="a recording without drawn layers")
@@ -65,19 +78,13 @@ def main() -> int:
         started = time.perf_counter()
         drawn = write_drawn(args.run, Path(folder) / "run.drawn.rrd", progress=False)
         took, size = time.perf_counter() - started, drawn.stat().st_size
-        made = drawn_components(drawn)
-    live = {k: v for k, v in drawn_components(args.live).items() if k not in EXACT}
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6  # kB -> GB (Linux)
-    print(f"drawn in {took:.1f} s, {size / 1e6:.1f} MB, peak memory {peak:.2f} GB")
-    same = set(made) == set(live)
-    if not same:
-        print(f"components differ: drawn afterwards only {sorted(set(made) - set(live))}, "
-              f"live only {sorted(set(live) - set(made))}")
-    for key in sorted(set(made) & set(live)):
-        equal = made[key].equals(live[key])
-        same &= equal
-        print(f"{key[0]:18s} {key[1]:26s} {'same bits' if equal else 'DIFFERENT'} ({len(made[key])} rows)")
-    return 0 if same else 1
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6  # kB -> GB (Linux)
+        print(f"drawn in {took:.1f} s, {size / 1e6:.1f} MB, peak memory {peak:.2f} GB")
+        for (entity, name), table in sorted(drawn_components(drawn).items()):
+            print(f"{entity:18s} {name:26s} {len(table)} rows")
+        found = differences(drawn, args.live)
+    print("\n".join(found) if found else "every drawn component: the same bits as the live run's")
+    return 1 if found else 0
 
 
 if __name__ == "__main__":

@@ -161,7 +161,7 @@ def test_the_drawn_layers_change_no_value_and_are_drawn_again_the_same(run, tmp_
     (only the scene's key differs), and ``tigrain view``'s drawing of the lean file gives its
     drawn layers bit for bit."""
     from apps.view import write_drawn
-    from benchmarks.drawn_layers import EXACT, drawn_components
+    from benchmarks.drawn_layers import differences, drawn_components
     from test_determinism import _equal, recorded_data
 
     drawn_path = tmp_path / "short_drawn.rrd"  # not in the shared folder: the notebooks read it whole
@@ -175,9 +175,7 @@ def test_the_drawn_layers_change_no_value_and_are_drawn_again_the_same(run, tmp_
     for key in lean_data:
         assert _equal(lean_data[key], full_data[key]), key
     assert run.path.stat().st_size < full.path.stat().st_size
-    made = drawn_components(write_drawn(run.path, tmp_path / "short.drawn.rrd", progress=False))
-    live = drawn_components(full.path)
-    assert {entity for entity, _ in made} == {"/world/grains", "/world/contacts", "/world/sleeper", "/world/openings"}
-    assert set(made) == set(live) - EXACT
-    for key, table in made.items():
-        assert len(table) and table.equals(live[key]), key
+    drawn = write_drawn(run.path, tmp_path / "short.drawn.rrd", progress=False)
+    assert {entity for entity, _ in drawn_components(drawn)} == {
+        "/world/grains", "/world/contacts", "/world/sleeper", "/world/openings"}
+    assert differences(drawn, full.path) == []

@@ -755,7 +755,7 @@ def test_drawn_layers_are_made_from_the_exact_data(tmp_path):
     one with the drawn layers; ``write_drawn`` makes those layers afterwards from the exact
     data, every drawn value as the recorder drew it live, bit for bit."""
     from apps.view import write_drawn
-    from benchmarks.drawn_layers import EXACT, drawn_components
+    from benchmarks.drawn_layers import differences, drawn_components
     from test_determinism import _equal
 
     lean, full, drawn = tmp_path / "lean.rrd", tmp_path / "full.rrd", tmp_path / "lean.drawn.rrd"
@@ -769,11 +769,9 @@ def test_drawn_layers_are_made_from_the_exact_data(tmp_path):
     assert lean.stat().st_size < full.stat().st_size
 
     write_drawn(lean, drawn, progress=False)
-    made, live = drawn_components(drawn), drawn_components(full)
-    assert {entity for entity, _ in made} == {"/world/grains", "/world/contacts", "/world/sleeper", "/world/openings"}
-    assert set(made) == set(live) - EXACT  # the exact sleeper height: in the lean file itself
-    for key, table in made.items():
-        assert len(table) and table.equals(live[key]), key
+    assert {entity for entity, _ in drawn_components(drawn)} == {
+        "/world/grains", "/world/contacts", "/world/sleeper", "/world/openings"}
+    assert differences(drawn, full) == []
     # the viewer merges the two files: one recording
     import rerun as rr
     assert rr.chunk.RrdReader(drawn).recordings()[0].recording_id == a.recording_id

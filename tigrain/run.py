@@ -32,7 +32,7 @@ from . import __version__, runtime
 from .engine.energy import CHANNELS as BALANCE_CHANNELS
 from .engine.energy import balance_error
 from .errors import RecordingError, TigrainError
-from .io.fields import MapGrid, default_cell
+from .io.fields import MapGrid, contact_counts, default_cell
 from .io.provenance import process_entry, provenance, with_history
 from .io.schema import CYCLE_PATHS, ENERGY_PATHS, SAMPLE_PATHS, SCHEMA_VERSION, SETUP_PATHS
 from .protocol.checkpoint import read_extra
@@ -156,8 +156,6 @@ class RecordingObserver(Observer):
                            grain_value=value, contact_pairs=snap.contact_pairs)
         # frame at t belongs to cycle floor(t f) + 1 (t = 0 opens cycle 1)
         if self.grid is not None and t >= 0 and int(t * self.frequency) + 1 >= self.fields_start:
-            from .io.drawing import contact_counts
-
             self.grid.add(self.sim.outlines(self.s, snap), snap.pos,
                           contact_counts(snap.contact_pairs, self.n))
 

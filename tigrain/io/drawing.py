@@ -18,20 +18,13 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
+from .fields import contact_counts
 from .schema import PATH_CONTACTS, PATH_GRAINS, PATH_SLEEPER
 from .style import (COLOR_CONTACT, COLOR_GRAIN, COLOR_OPEN_BOUNDARY, COLOR_OPEN_GRAIN,
                     COLOR_SLEEPER, colormap_viridis, colors_by_contact_count,
                     grain_outlines_world)
 
-__all__ = ["Drawing", "contact_counts"]
-
-
-def contact_counts(pairs: np.ndarray, n: int) -> np.ndarray:
-    """Contacts per grain (int64 (n,)) of a frame's contact pairs ((M, 2) body ids; a grain
-    end counts for its grain, a boundary end ``>= n`` for nothing)."""
-    ij = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
-    ends = ij[ij < n]
-    return np.bincount(ends, minlength=n).astype(np.int64)
+__all__ = ["Drawing"]
 
 
 class Drawing:

@@ -19,7 +19,15 @@ import math
 
 import numpy as np
 
-__all__ = ["MapGrid", "default_cell", "points_in_convex"]
+__all__ = ["MapGrid", "contact_counts", "default_cell", "points_in_convex"]
+
+
+def contact_counts(pairs: np.ndarray, n: int) -> np.ndarray:
+    """Contacts per grain (int64 (n,)) of a frame's contact pairs ((M, 2) body ids; a grain
+    end counts for its grain, a boundary end ``>= n`` for nothing)."""
+    ij = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+    ends = ij[ij < n]
+    return np.bincount(ends, minlength=n).astype(np.int64)
 
 
 def default_cell(areas: np.ndarray) -> float:

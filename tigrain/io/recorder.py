@@ -394,7 +394,7 @@ class Recorder:
             they give the contacts per grain.
         grain_contact_count:
             (N,) int, contacts per grain, recorded when given (with ``contact_pairs`` it is
-            derived from them instead, :func:`tigrain.io.drawing.contact_counts`); colours
+            derived from them instead, :func:`tigrain.io.fields.contact_counts`); colours
             the grains when ``grain_value`` is None.
         """
         with self._lock:
