@@ -60,8 +60,7 @@ def check_output_path(path: str | os.PathLike[str]) -> Path:
 RRD_HEADER_BYTES = 12
 
 #: A completed recording up to this size is rewritten once, compacted and with Rerun's footer
-#: (its index); the rewrite holds about 4 times the file in memory (the main job's 323 MB:
-#: 1.4 GB at its peak, 3 to 7 s).
+#: (its index); the rewrite holds several times the file in memory (``docs/recording.md``).
 FOOTER_MAX_BYTES = 384 * 1024 * 1024
 
 
