@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from apps.cli import UserError
+from tigrain.io.drawing import sleeper_size
 from tigrain.io.schema import PATH_POSE
 
 HELP = "draw a recording's frames off-screen, as PNGs or a video"
@@ -138,8 +139,8 @@ class FrameDrawer:
         geo = run.geometry()
         self.width_m = geo["container_width"]
         self.height_m = geo["container_height"]
-        self.sleeper_w = geo.get("sleeper_width", self.width_m)
-        self.sleeper_h = geo.get("sleeper_height", 0.05 * self.height_m)
+        self.sleeper_w, self.sleeper_h = sleeper_size(self.width_m, self.height_m, geo.get("sleeper_width"),
+                                                      geo.get("sleeper_height"))
         self.verts, self.nverts = run.grain_shapes()
         self.t, self.pos, self.angle = run.grain_frames()
 

@@ -33,7 +33,7 @@ import rerun as rr
 
 from analysis.io import RecordingReadError, Run, load_run
 from apps.cli import UserError
-from tigrain.io.drawing import Drawing
+from tigrain.io.drawing import Drawing, sleeper_size
 from tigrain.io.schema import APPLICATION_ID, DRAWN_SUFFIX, PATH_OPENINGS_DRAWN, TIMELINE_TIME
 from tigrain.io.viewer import has_display  # noqa: F401  (tests reach it as view.has_display)
 
@@ -162,35 +162,31 @@ def write_drawn(run_path: str | os.PathLike[str], out: str | os.PathLike[str],
     run = load_run(run_path)
     verts, nverts = run.grain_shapes()
     geometry = run.geometry()
-    # a sleeper of no given size is drawn as the recorder draws it: the container's width, 5 % of its height
-    drawing = Drawing(verts, nverts, (geometry.get("sleeper_width", geometry["container_width"]),
-                                      geometry.get("sleeper_height", 0.05 * geometry["container_height"])))
+    drawing = Drawing(verts, nverts, sleeper_size(geometry["container_width"], geometry["container_height"],
+                                                  geometry.get("sleeper_width"), geometry.get("sleeper_height")))
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=run.recording_id)
+    stream = rec.binary_stream()
+    start = run.properties.get("recording.start_time")
+    if isinstance(start, int):  # the run's, not this stream's own
+        rec.send_recording_start_time_nanos(start)
+    started = last = time.monotonic()
+    t, positions, angles = run.grain_frames()
+    for k, (t_ns, pos, ang, y, value, pairs, count) in enumerate(_frames(run, t, positions, angles)):
+        rec.set_time(TIMELINE_TIME, duration=np.timedelta64(t_ns, "ns"))
+        for path, archetypes in drawing.frame(pos, ang, y, value, pairs, count):
+            rec.log(path, *archetypes, strict=True)
+        if progress and k % 500 == 499 and time.monotonic() - last > 5.0:
+            last = time.monotonic()
+            print(f"[draw] frame {k + 1:,}/{len(t):,}, {last - started:.0f} s", file=sys.stderr, flush=True)
+    ot, opos, opairs = run.openings()
+    if len(ot):
+        times, lengths = np.unique(_ns(ot), return_counts=True)
+        rec.send_columns(PATH_OPENINGS_DRAWN,
+                         indexes=[rr.TimeColumn(TIMELINE_TIME, duration=times.astype("timedelta64[ns]"))],
+                         columns=drawing.openings(opos, opairs, lengths), strict=True)
     out_path = Path(out)
-    with open(out_path, "wb") as f:
-        stream = rec.binary_stream()
-        start = run.properties.get("recording.start_time")
-        if isinstance(start, int):  # the run's, not this stream's own
-            rec.send_recording_start_time_nanos(start)
-        started = last = time.monotonic()
-        t, positions, angles = run.grain_frames()
-        for k, (t_ns, pos, ang, y, value, pairs, count) in enumerate(_frames(run, t, positions, angles)):
-            rec.set_time(TIMELINE_TIME, duration=np.timedelta64(t_ns, "ns"))
-            for path, archetypes in drawing.frame(pos, ang, y, value, pairs, count):
-                rec.log(path, *archetypes, strict=True)
-            if k % 500 == 499:
-                if progress and time.monotonic() - last > 5.0:
-                    last = time.monotonic()
-                    print(f"[draw] frame {k + 1:,}/{len(t):,}, {last - started:.0f} s",
-                          file=sys.stderr, flush=True)
-        ot, opos, opairs = run.openings()
-        if len(ot):
-            times, lengths = np.unique(_ns(ot), return_counts=True)
-            rec.send_columns(PATH_OPENINGS_DRAWN,
-                             indexes=[rr.TimeColumn(TIMELINE_TIME, duration=times.astype("timedelta64[ns]"))],
-                             columns=drawing.openings(opos, opairs, lengths), strict=True)
-        f.write(stream.read(flush=True) or b"")  # one stream, ending in Rerun's footer (each read is a whole stream)
-        rec.disconnect()
+    out_path.write_bytes(stream.read(flush=True) or b"")  # one read: one stream, ending in Rerun's footer
+    rec.disconnect()
     return out_path
 
 

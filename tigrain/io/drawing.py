@@ -24,7 +24,14 @@ from .style import (COLOR_CONTACT, COLOR_GRAIN, COLOR_OPEN_BOUNDARY, COLOR_OPEN_
                     COLOR_SLEEPER, colormap_viridis, colors_by_contact_count,
                     grain_outlines_world)
 
-__all__ = ["Drawing"]
+__all__ = ["Drawing", "sleeper_size"]
+
+
+def sleeper_size(container_width: float, container_height: float,
+                 width: float | None = None, height: float | None = None) -> tuple[float, float]:
+    """The sleeper's drawn size, m: as given, else the container's width and 5 % of its height."""
+    return (float(container_width) if width is None else float(width),
+            0.05 * float(container_height) if height is None else float(height))
 
 
 class Drawing:

@@ -38,7 +38,7 @@ import rerun.blueprint as rrb
 
 from ..errors import RecordingError
 from .rrd import RrdFile, rrd_messages
-from .drawing import Drawing
+from .drawing import Drawing, sleeper_size
 from .schema import (APPLICATION_ID, ENTITY_DOCS, EXIT_WITHOUT_CLOSE_REASON, PATH_FIELDS,
                      PATH_LOG, PATH_OPENINGS, PATH_OPENINGS_DRAWN, PATH_PAIRS, PATH_POSE,
                      PATH_SCENE, PATH_SHAPE, PATH_SLEEPER, PATH_STATUS, PATH_WALLS,
@@ -324,8 +324,7 @@ class Recorder:
             self._n_grains = int(verts.shape[0])
             width = float(container_width)
             height = float(container_height)
-            sw = width if sleeper_width is None else float(sleeper_width)
-            sh = 0.05 * height if sleeper_height is None else float(sleeper_height)
+            sw, sh = sleeper_size(width, height, sleeper_width, sleeper_height)
             self._drawing = Drawing(verts, nv, (sw, sh))
             self._drawing.value_range = self._value_range
 
